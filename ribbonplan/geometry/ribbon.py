@@ -1,0 +1,110 @@
+"""Ribbon solids: cross-sections, swept pieces, the dwell box and dense tube meshes.
+
+The cross-section at pose ``X = [t n b p]`` is the rectangle centred at ``p`` spanning the
+ribbon width along ``b`` and its thickness along ``n``. Corners are listed in the cyclic
+order ``(+b,+n), (-b,+n), (-b,-n), (+b,-n)``. Lengths are millimetres.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import trimesh
+
+from ribbonplan.kinematics import arc_points
+from ribbonplan.problem import RibbonSpec
+
+_CORNER_SIGNS = np.array([[1.0, 1.0], [-1.0, 1.0], [-1.0, -1.0], [1.0, -1.0]])  # (b, n)
+
+
+def cross_section_corners(poses: np.ndarray, width: float, thickness: float) -> np.ndarray:
+    """Corners (..., 4, 3) of the cross-sections at ``poses`` (..., 4, 4), in mm."""
+    poses = np.asarray(poses)
+    half = _CORNER_SIGNS * np.array([width / 2, thickness / 2])
+    normal, binormal, centre = poses[..., :3, 1], poses[..., :3, 2], poses[..., :3, 3]
+    return (
+        centre[..., None, :]
+        + half[:, 0, None] * binormal[..., None, :]
+        + half[:, 1, None] * normal[..., None, :]
+    )
+
+
+def piece_vertices(poses: np.ndarray, width: float, thickness: float) -> np.ndarray:
+    """Vertices (N-1, 8, 3) of the hulls of consecutive cross-sections of ``poses`` (N, 4, 4)."""
+    corners = cross_section_corners(poses, width, thickness)
+    return np.concatenate([corners[:-1], corners[1:]], axis=1)
+
+
+def dwell_end_pose(ribbon: RibbonSpec) -> np.ndarray:
+    """(4, 4) pose at the far end of the dwell segment, ``dwell_length`` behind the start."""
+    pose = ribbon.start.copy()
+    pose[:3, 3] -= ribbon.dwell_length * pose[:3, 0]
+    return pose
+
+
+def dwell_vertices(ribbon: RibbonSpec) -> np.ndarray:
+    """Vertices (8, 3) of the dwell box (a flat box when ``dwell_length`` is 0)."""
+    poses = np.stack([dwell_end_pose(ribbon), ribbon.start])
+    return piece_vertices(poses, ribbon.width, ribbon.thickness)[0]
+
+
+@dataclass(frozen=True)
+class DenseSweep:
+    """A ribbon sampled densely along its curve, the dwell segment first.
+
+    Attributes:
+        poses: (M, 4, 4) cross-section poses, from the far end of the dwell segment through
+            the start pose to the last pose.
+        step: (M - 1,) index of the plan step each gap between consecutive poses belongs to;
+            -1 for the dwell segment.
+    """
+
+    poses: np.ndarray
+    step: np.ndarray
+
+
+def dense_sweep(ribbon: RibbonSpec, poses: np.ndarray, steps: np.ndarray, spacing: float) -> DenseSweep:
+    """Sample every step of a ribbon with cross-sections at most ``spacing`` mm apart.
+
+    Args:
+        ribbon: the ribbon's specification (start, dwell length).
+        poses: (T+1, 4, 4) the plan's poses; each step is swept from its own listed pose.
+        steps: (T, 3) per-step ``(s, k, w)``: length (mm), turn and twist angles (rad).
+        spacing: the largest distance between samples along the curve (mm).
+    """
+    steps = np.asarray(steps, dtype=float)
+    counts = np.maximum(1, np.ceil(np.abs(steps[:, 0]) / spacing).astype(int))
+    first = 2 + np.cumsum(counts) - counts  # index of each step's first sample
+    samples = np.empty((2 + int(counts.sum()), 4, 4))
+    samples[0], samples[1] = dwell_end_pose(ribbon), poses[0]
+    for count in np.unique(counts):
+        chosen = np.flatnonzero(counts == count)
+        fractions = np.arange(1, count + 1) / count
+        where = first[chosen, None] + np.arange(count)
+        samples[where] = arc_points(poses[chosen], steps[chosen], fractions)
+    step = np.concatenate([[-1], np.repeat(np.arange(len(steps)), counts)])
+    return DenseSweep(samples, step)
+
+
+def tube_mesh(poses: np.ndarray, width: float, thickness: float) -> trimesh.Trimesh:
+    """Closed tube mesh through the cross-sections at ``poses`` (M, 4, 4), end caps included.
+
+    Face ``f < 8 * (M - 1)`` lies between cross-sections ``f // 8`` and ``f // 8 + 1``; the
+    last four faces are the caps.
+    """
+    corners = cross_section_corners(poses, width, thickness)  # (M, 4, 3)
+    count = len(corners)
+    base = 4 * np.arange(count - 1)[:, None]
+    side = np.arange(4)
+    nxt = (side + 1) % 4
+    # Two triangles per side face, outward-facing for the corner order (+b+n, -b+n, -b-n, +b-n).
+    lower = np.stack([base + side, base + 4 + nxt, base + 4 + side], axis=-1)
+    upper = np.stack([base + side, base + nxt, base + 4 + nxt], axis=-1)
+    sides = np.stack([lower, upper], axis=2).reshape(-1, 3)
+    last = 4 * (count - 1)
+    caps = np.array([[0, 2, 1], [0, 3, 2], [last, last + 1, last + 2], [last, last + 2, last + 3]])
+    mesh = trimesh.Trimesh(corners.reshape(-1, 3), np.vstack([sides, caps]), process=False)
+    if mesh.volume < 0:
+        mesh.invert()
+    return mesh

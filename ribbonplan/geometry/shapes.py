@@ -1,0 +1,169 @@
+"""Scenario shapes as triangle meshes (trimesh) and as collision solids (coal).
+
+Curved primitives are tessellated as inscribed meshes whose faces lie at most
+:data:`~ribbonplan.tolerances.TESSELLATION_TOLERANCE` inside the true surface. Unions are
+computed with manifold3d. Collision solids keep primitives exact (coal's box, cylinder and
+sphere); only ``mesh`` shapes become BVH meshes. Lengths are millimetres.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import manifold3d
+import numpy as np
+import trimesh
+
+from ribbonplan.errors import ScenarioError
+from ribbonplan.geometry.collision import (
+    Solid,
+    box_solid,
+    cylinder_solid,
+    mesh_solid,
+    sphere_solid,
+)
+from ribbonplan.io.schema import Shape
+from ribbonplan.tolerances import TESSELLATION_TOLERANCE
+
+
+@dataclass(frozen=True)
+class ShapeGeometry:
+    """One scenario shape, ready for every use.
+
+    Attributes:
+        label: where it came from in the scenario, e.g. ``obstacles[1]``.
+        mesh: closed triangle mesh (mm), inscribed in curved surfaces.
+        solids: the convex primitives or BVH meshes whose union is the shape, for coal.
+    """
+
+    label: str
+    mesh: trimesh.Trimesh
+    solids: tuple[Solid, ...]
+
+
+def build_shape(shape: Shape, label: str, base_dir: Path) -> ShapeGeometry:
+    """Mesh and solids of a validated scenario shape; mesh paths are relative to ``base_dir``.
+
+    Raises:
+        ScenarioError: a mesh file is missing, unreadable or not watertight.
+    """
+    mesh = shape_mesh(shape, label, base_dir)
+    return ShapeGeometry(label, mesh, tuple(_shape_solids(shape, label, base_dir)))
+
+
+def shape_mesh(shape: Shape, label: str, base_dir: Path) -> trimesh.Trimesh:
+    """Closed triangle mesh (mm) of a scenario shape."""
+    kind = shape.kind
+    if kind == "box":
+        return _box_mesh(shape.box.center, shape.box.size, shape.box.rotation)
+    if kind == "cylinder":
+        spec = shape.cylinder
+        return cylinder_mesh(spec.center, spec.axis, spec.radius, spec.height)
+    if kind == "sphere":
+        return _sphere_mesh(shape.sphere.center, shape.sphere.radius)
+    if kind == "mesh":
+        return load_mesh(shape.mesh.path, f"{label}.mesh.path", base_dir)
+    parts = [shape_mesh(part, f"{label}.union[{i}]", base_dir) for i, part in enumerate(shape.union)]
+    return union_meshes(parts)
+
+
+def _shape_solids(shape: Shape, label: str, base_dir: Path) -> list[Solid]:
+    kind = shape.kind
+    if kind == "box":
+        return [box_solid(shape.box.center, shape.box.size, shape.box.rotation)]
+    if kind == "cylinder":
+        spec = shape.cylinder
+        return [cylinder_solid(spec.center, spec.axis, spec.radius, spec.height)]
+    if kind == "sphere":
+        return [sphere_solid(shape.sphere.center, shape.sphere.radius)]
+    if kind == "mesh":
+        return [mesh_solid(load_mesh(shape.mesh.path, f"{label}.mesh.path", base_dir))]
+    solids: list[Solid] = []
+    for i, part in enumerate(shape.union):
+        solids.extend(_shape_solids(part, f"{label}.union[{i}]", base_dir))
+    return solids
+
+
+def load_mesh(path: str, field: str, base_dir: Path) -> trimesh.Trimesh:
+    """Read a closed mesh file (STL, OBJ, PLY), ``path`` relative to ``base_dir``.
+
+    Raises:
+        ScenarioError: naming ``field`` when the file is missing, unreadable or not watertight.
+    """
+    full = (base_dir / path).resolve()
+    if not full.is_file():
+        raise ScenarioError(field, f"mesh file {str(full)!r} does not exist")
+    try:
+        mesh = trimesh.load_mesh(full, process=True)
+    except Exception as error:  # trimesh raises many kinds for corrupt files
+        raise ScenarioError(field, f"cannot read mesh {str(full)!r}: {error}") from error
+    if not isinstance(mesh, trimesh.Trimesh) or len(mesh.faces) == 0:
+        raise ScenarioError(field, f"{str(full)!r} holds no triangle mesh")
+    if not mesh.is_watertight:
+        raise ScenarioError(field, f"mesh {str(full)!r} is not watertight (closed)")
+    if mesh.volume < 0:
+        mesh.invert()
+    return mesh
+
+
+def circle_segments(radius: float) -> int:
+    """Number of polygon sides that keeps an inscribed polygon within tolerance of a circle."""
+    ratio = max(-1.0, 1.0 - TESSELLATION_TOLERANCE / radius)
+    return max(16, math.ceil(math.pi / math.acos(ratio)))
+
+
+def _box_mesh(center, size, rotation) -> trimesh.Trimesh:
+    transform = np.eye(4)
+    if rotation is not None:
+        transform[:3, :3] = np.asarray(rotation, dtype=float)
+    transform[:3, 3] = center
+    return trimesh.creation.box(extents=size, transform=transform)
+
+
+def cylinder_mesh(center, axis, radius: float, height: float) -> trimesh.Trimesh:
+    """Inscribed mesh of a solid cylinder (mm) with ``center`` the midpoint of its axis."""
+    axis = np.asarray(axis, dtype=float) / np.linalg.norm(axis)
+    transform = trimesh.geometry.align_vectors([0.0, 0.0, 1.0], axis)
+    transform[:3, 3] = center
+    return trimesh.creation.cylinder(
+        radius=radius, height=height, sections=circle_segments(radius), transform=transform
+    )
+
+
+def _sphere_mesh(center, radius: float) -> trimesh.Trimesh:
+    # An icosphere's faces subtend about 1.107 / (2^n sqrt 3) rad; keep the sagitta in tolerance.
+    max_angle = math.sqrt(2.0 * TESSELLATION_TOLERANCE / radius)
+    subdivisions = max(2, math.ceil(math.log2(1.107 / (math.sqrt(3.0) * max_angle))))
+    sphere = trimesh.creation.icosphere(subdivisions=subdivisions, radius=radius)
+    sphere.apply_translation(center)
+    return sphere
+
+
+def union_meshes(meshes: list[trimesh.Trimesh]) -> trimesh.Trimesh:
+    """Boolean union of closed meshes with manifold3d; a watertight trimesh."""
+    total = to_manifold(meshes[0])
+    for mesh in meshes[1:]:
+        total = total + to_manifold(mesh)
+    return from_manifold(total)
+
+
+def to_manifold(mesh: trimesh.Trimesh) -> manifold3d.Manifold:
+    """Convert a closed trimesh to a manifold3d solid."""
+    return manifold3d.Manifold(
+        manifold3d.Mesh(
+            vert_properties=np.asarray(mesh.vertices, dtype=np.float32),
+            tri_verts=np.asarray(mesh.faces, dtype=np.uint32),
+        )
+    )
+
+
+def from_manifold(solid: manifold3d.Manifold) -> trimesh.Trimesh:
+    """Convert a manifold3d solid to a trimesh."""
+    raw = solid.to_mesh()
+    return trimesh.Trimesh(
+        vertices=np.asarray(raw.vert_properties[:, :3], dtype=float),
+        faces=np.asarray(raw.tri_verts, dtype=np.int64),
+        process=True,
+    )

@@ -1,0 +1,161 @@
+"""Read and write plan files (``ribbonplan/plan-1``, JSON; see ``FORMATS.md``).
+
+Writing is atomic: the plan goes to a temporary file in the target folder, which is then
+renamed over the target, so a failed run never leaves a half-written plan. Lengths are
+millimetres, angles radians.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import tempfile
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ribbonplan.errors import PlanFormatError
+from ribbonplan.plan import FAILED, SOLVED, Plan, RibbonPlan
+
+PLAN_FORMAT = "ribbonplan/plan-1"
+_RIBBON_KEYS = ("name", "status", "channels", "width", "thickness", "dwell_length", "poses",
+                "controls", "reason")
+
+
+def plan_to_dict(plan: Plan) -> dict[str, Any]:
+    """The JSON structure of a plan, ready for ``json.dump``."""
+    return {
+        "format": PLAN_FORMAT,
+        "scenario": plan.scenario,
+        "units": "mm",
+        "status": plan.status,
+        "delta": plan.delta,
+        **plan.extra,
+        "ribbons": [_ribbon_to_dict(ribbon) for ribbon in plan.ribbons],
+    }
+
+
+def _ribbon_to_dict(ribbon: RibbonPlan) -> dict[str, Any]:
+    data: dict[str, Any] = {
+        "name": ribbon.name,
+        "status": ribbon.status,
+        "channels": ribbon.channels,
+        "width": ribbon.width,
+        "thickness": ribbon.thickness,
+        "dwell_length": ribbon.dwell_length,
+        "poses": np.asarray(ribbon.poses, float).reshape(-1, 16).tolist(),
+        "controls": np.asarray(ribbon.controls, float).reshape(-1, 3).tolist(),
+    }
+    if ribbon.reason is not None:
+        data["reason"] = ribbon.reason
+    data.update(ribbon.extra)
+    return data
+
+
+def write_plan(plan: Plan, path: str | Path) -> Path:
+    """Write ``plan`` as JSON to ``path`` atomically; returns the path."""
+    target = Path(path)
+    target.parent.mkdir(parents=True, exist_ok=True)
+    text = json.dumps(plan_to_dict(plan), indent=1, allow_nan=False) + "\n"
+    handle, temporary = tempfile.mkstemp(prefix=f".{target.name}.", dir=target.parent)
+    try:
+        with os.fdopen(handle, "w", encoding="utf-8") as stream:
+            stream.write(text)
+        os.replace(temporary, target)
+    except BaseException:
+        Path(temporary).unlink(missing_ok=True)
+        raise
+    return target
+
+
+def read_plan(path: str | Path) -> Plan:
+    """Read and check the structure of a plan file.
+
+    Raises:
+        PlanFormatError: naming the field, when the file is missing, not JSON, or malformed.
+    """
+    source = Path(path)
+    try:
+        data = json.loads(source.read_text(encoding="utf-8"))
+    except OSError as error:
+        raise PlanFormatError("", f"cannot read plan {str(source)!r}: {error.strerror}") from error
+    except json.JSONDecodeError as error:
+        raise PlanFormatError("", f"{str(source)!r} is not JSON: {error}") from error
+    return plan_from_dict(data)
+
+
+def plan_from_dict(data: Any) -> Plan:
+    """Build a :class:`Plan` from its JSON structure, checking every field of the contract."""
+    if not isinstance(data, dict):
+        raise PlanFormatError("", "a plan must be a JSON object")
+    if data.get("format") != PLAN_FORMAT:
+        raise PlanFormatError("format", f"must be {PLAN_FORMAT!r}, got {data.get('format')!r}")
+    if data.get("units", "mm") != "mm":
+        raise PlanFormatError("units", f"only 'mm' is accepted, got {data.get('units')!r}")
+    delta = _number(data, "delta", "delta")
+    if delta <= 0:
+        raise PlanFormatError("delta", f"must be positive, got {delta}")
+    ribbons = data.get("ribbons")
+    if not isinstance(ribbons, list):
+        raise PlanFormatError("ribbons", "missing or not a list")
+    parsed = tuple(_ribbon_from_dict(item, f"ribbons[{i}]") for i, item in enumerate(ribbons))
+    known = {"format", "scenario", "units", "status", "delta", "ribbons"}
+    extra = {key: value for key, value in data.items() if key not in known}
+    return Plan(str(data.get("scenario", "")), delta, parsed, extra)
+
+
+def _ribbon_from_dict(data: Any, where: str) -> RibbonPlan:
+    if not isinstance(data, dict):
+        raise PlanFormatError(where, "must be an object")
+    status = data.get("status")
+    if status not in (SOLVED, FAILED):
+        raise PlanFormatError(f"{where}.status", f"must be 'solved' or 'failed', got {status!r}")
+    name = data.get("name")
+    if not isinstance(name, str) or not name:
+        raise PlanFormatError(f"{where}.name", "missing or not a string")
+    poses = _matrix(data, "poses", 16, where).reshape(-1, 4, 4)
+    controls = _matrix(data, "controls", 3, where)
+    if status == SOLVED and len(poses) != len(controls) + 1:
+        raise PlanFormatError(
+            f"{where}.poses", f"holds {len(poses)} poses for {len(controls)} controls (need T+1)"
+        )
+    channels = data.get("channels")
+    if not isinstance(channels, int) or channels < 1:
+        raise PlanFormatError(f"{where}.channels", f"must be a positive integer, got {channels!r}")
+    extra = {key: value for key, value in data.items() if key not in _RIBBON_KEYS}
+    return RibbonPlan(
+        name=name,
+        status=status,
+        channels=channels,
+        width=_number(data, "width", f"{where}.width"),
+        thickness=_number(data, "thickness", f"{where}.thickness"),
+        dwell_length=_number(data, "dwell_length", f"{where}.dwell_length"),
+        poses=poses,
+        controls=controls,
+        reason=data.get("reason"),
+        extra=extra,
+    )
+
+
+def _number(data: dict, key: str, where: str) -> float:
+    value = data.get(key)
+    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
+        raise PlanFormatError(where, f"must be a finite number, got {value!r}")
+    return float(value)
+
+
+def _matrix(data: dict, key: str, width: int, where: str) -> np.ndarray:
+    rows = data.get(key, [])
+    shaped = isinstance(rows, list) and all(
+        isinstance(row, list) and len(row) == width
+        and all(isinstance(x, int | float) and not isinstance(x, bool) for x in row)
+        for row in rows
+    )
+    if not shaped:
+        raise PlanFormatError(f"{where}.{key}", f"must be a list of rows of {width} numbers")
+    array = np.asarray(rows, dtype=float).reshape(-1, width)
+    if not np.all(np.isfinite(array)):
+        raise PlanFormatError(f"{where}.{key}", "holds a non-finite number")
+    return array

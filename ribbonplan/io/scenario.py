@@ -1,0 +1,237 @@
+"""Load and validate scenario files (``ribbonplan/scenario-1``, YAML or JSON).
+
+:func:`load_scenario` reads a file (or a built-in scenario by name), validates it field by
+field with pydantic, builds every shape's geometry and checks what needs geometry: the entry
+region lies on the implant boundary, and every ribbon's dwell segment (with its start
+cross-section) lies inside the implant, clear of the wall, of every obstacle and of every other
+ribbon's dwell segment. Any problem raises :class:`~ribbonplan.errors.ScenarioError` naming
+the field. Lengths are millimetres, angles radians.
+"""
+
+from __future__ import annotations
+
+import json
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import trimesh
+import yaml
+from pydantic import ValidationError
+
+from ribbonplan.errors import ScenarioError
+from ribbonplan.geometry.collision import (
+    ConvexPieces,
+    boundary_clearance,
+    distances_to_solid,
+    min_distance_between,
+    mesh_solid,
+)
+from ribbonplan.geometry.entry import EntryRegion
+from ribbonplan.geometry.ribbon import dwell_vertices
+from ribbonplan.geometry.shapes import build_shape, union_meshes
+from ribbonplan.io.schema import Scenario
+from ribbonplan.kinematics import pose_from_frame
+from ribbonplan.problem import Problem, RibbonSpec
+from ribbonplan.tolerances import DISTANCE_TOLERANCE, ENTRY_ON_BOUNDARY_TOLERANCE
+
+
+def builtin_scenarios() -> list[str]:
+    """Names of the scenarios shipped with ribbonplan."""
+    folder = resources.files("ribbonplan") / "scenarios"
+    return sorted(entry.name.removesuffix(".yaml") for entry in folder.iterdir()
+                  if entry.name.endswith(".yaml"))
+
+
+def resolve_scenario_path(source: str | Path) -> Path:
+    """The file behind ``source``: a path, or the name of a built-in scenario.
+
+    Raises:
+        ScenarioError: when neither exists.
+    """
+    path = Path(source)
+    if path.is_file():
+        return path
+    name = str(source).removesuffix(".yaml")
+    if name in builtin_scenarios():
+        return Path(str(resources.files("ribbonplan") / "scenarios" / f"{name}.yaml"))
+    raise ScenarioError(
+        "", f"no scenario file {str(source)!r} and no built-in scenario of that name "
+        f"(built-in: {', '.join(builtin_scenarios())})"
+    )
+
+
+def read_scenario_file(path: Path) -> dict[str, Any]:
+    """Parse a YAML or JSON scenario file into plain data (no validation)."""
+    try:
+        text = path.read_text(encoding="utf-8")
+    except OSError as error:
+        raise ScenarioError("", f"cannot read {str(path)!r}: {error.strerror}") from error
+    try:
+        data = json.loads(text) if path.suffix.lower() == ".json" else yaml.safe_load(text)
+    except (json.JSONDecodeError, yaml.YAMLError) as error:
+        first_line = str(error).strip().splitlines()[0]
+        raise ScenarioError("", f"{str(path)!r} is not valid YAML/JSON: {first_line}") from error
+    if not isinstance(data, dict):
+        raise ScenarioError("", f"{str(path)!r} must hold a mapping of scenario fields")
+    return data
+
+
+def parse_scenario(data: dict[str, Any]) -> Scenario:
+    """Validate plain scenario data; the first problem becomes a one-line ScenarioError."""
+    try:
+        return Scenario.model_validate(data)
+    except ValidationError as error:
+        first = error.errors()[0]
+        raise ScenarioError(_field_path(first["loc"], data), _problem_text(first)) from None
+
+
+def load_scenario(source: str | Path, channels: int | None = None) -> Problem:
+    """Load, validate and build a scenario from a file path or a built-in name.
+
+    Args:
+        source: path of a ``.yaml``/``.yml``/``.json`` file, or a built-in scenario's name.
+        channels: if given, replaces every ribbon's channel count before validation.
+
+    Raises:
+        ScenarioError: naming the field and the problem.
+    """
+    path = resolve_scenario_path(source)
+    data = read_scenario_file(path)
+    if channels is not None:
+        if channels < 1:
+            raise ScenarioError("channels", f"must be at least 1, got {channels}")
+        for ribbon in data.get("ribbons") or []:
+            if isinstance(ribbon, dict):
+                ribbon["channels"] = channels
+    return build_problem(parse_scenario(data), path)
+
+
+def build_problem(scenario: Scenario, path: Path | None) -> Problem:
+    """Build the geometry of a validated scenario and check it (see module docstring)."""
+    base_dir = path.parent if path is not None else Path.cwd()
+    implant = build_shape(scenario.implant, "implant", base_dir)
+    entry = EntryRegion.from_model(scenario.entry)
+    _check_entry_on_boundary(entry, implant.mesh)
+    depth = float(np.linalg.norm(implant.mesh.extents))
+    extended = union_meshes([implant.mesh, entry.prism_mesh(depth)])
+    problem = Problem(
+        name=scenario.name,
+        source=path,
+        scenario=scenario,
+        implant=implant,
+        extended_implant=extended,
+        entry=entry,
+        obstacles=tuple(
+            build_shape(s, f"obstacles[{i}]", base_dir) for i, s in enumerate(scenario.obstacles)
+        ),
+        tumors=tuple(build_shape(s, f"tumors[{i}]", base_dir) for i, s in enumerate(scenario.tumors)),
+        clearance=scenario.clearance,
+        limits=scenario.limits,
+        weights=scenario.weights,
+        ribbons=tuple(_ribbon_spec(scenario, ribbon) for ribbon in scenario.ribbons),
+    )
+    _check_dwell_segments(problem)
+    return problem
+
+
+def _ribbon_spec(scenario: Scenario, ribbon) -> RibbonSpec:
+    start = ribbon.start
+    return RibbonSpec(
+        name=ribbon.name,
+        channels=ribbon.channels,
+        width=ribbon.channels * scenario.channel.pitch,
+        thickness=scenario.channel.thickness,
+        start=pose_from_frame(
+            np.asarray(start.position, float), np.asarray(start.tangent, float),
+            np.asarray(start.binormal, float),
+        ),
+        dwell_length=ribbon.dwell_length,
+    )
+
+
+def _check_entry_on_boundary(entry: EntryRegion, implant: trimesh.Trimesh) -> None:
+    points = entry.sample_points()
+    distance = np.abs(trimesh.proximity.signed_distance(implant, points))
+    worst = int(np.argmax(distance))
+    if distance[worst] > ENTRY_ON_BOUNDARY_TOLERANCE:
+        raise ScenarioError(
+            f"entry.{entry.kind}",
+            f"does not lie on the implant boundary: point {np.round(points[worst], 3).tolist()} "
+            f"is {distance[worst]:.3g} mm from it",
+        )
+    probe = entry.center - entry.normal * min(1.0, _entry_extent(entry) / 4)
+    if not implant.contains(probe[None])[0]:
+        raise ScenarioError(f"entry.{entry.kind}.normal", "must point out of the implant")
+
+
+def _entry_extent(entry: EntryRegion) -> float:
+    return entry.radius if entry.kind == "disk" else float(np.min(entry.half_size))
+
+
+def _check_dwell_segments(problem: Problem) -> None:
+    """Every dwell segment inside the implant, clear of the wall, obstacles and each other."""
+    vertices = np.stack([dwell_vertices(ribbon) for ribbon in problem.ribbons])
+    pieces = ConvexPieces(vertices)
+    single = [ConvexPieces(piece[None]) for piece in vertices]
+    wall = boundary_clearance(pieces, problem.extended_implant, mesh_solid(problem.extended_implant))
+    need = problem.clearance - DISTANCE_TOLERANCE
+    for i, ribbon in enumerate(problem.ribbons):
+        where = f"ribbons[{i}] ({ribbon.name}).start"
+        if wall.distance[i] < 0:
+            raise ScenarioError(where, "the start cross-section or dwell segment is outside the implant")
+        if wall.distance[i] < need:
+            raise ScenarioError(
+                where, f"the dwell segment is {wall.distance[i]:.3f} mm from the implant wall, "
+                f"less than the clearance {problem.clearance}"
+            )
+    for obstacle in problem.obstacles:
+        for solid in obstacle.solids:
+            hit = distances_to_solid(pieces, solid, cutoff=problem.clearance).distance
+            for i in np.flatnonzero(hit < need):
+                ribbon = problem.ribbons[i]
+                state = "inside" if hit[i] < 0 else f"{hit[i]:.3f} mm from"
+                raise ScenarioError(
+                    f"ribbons[{i}] ({ribbon.name}).start",
+                    f"the dwell segment is {state} {obstacle.label} (clearance {problem.clearance})",
+                )
+    for i in range(len(problem.ribbons)):
+        for j in range(i + 1, len(problem.ribbons)):
+            gap = min_distance_between(single[i], single[j]).distance[0]
+            if gap < need:
+                first, second = problem.ribbons[i].name, problem.ribbons[j].name
+                raise ScenarioError(
+                    f"ribbons[{j}] ({second}).start",
+                    f"the dwell segment is {max(gap, 0.0):.3f} mm from that of ribbons[{i}] "
+                    f"({first}), less than the clearance {problem.clearance}",
+                )
+
+
+def _field_path(location: tuple, data: Any) -> str:
+    """Dotted field path like ``ribbons[1] (r2).start.binormal`` from a pydantic location."""
+    parts: list[str] = []
+    node = data
+    for key in location:
+        if isinstance(key, int):
+            parts[-1:] = [f"{parts[-1] if parts else ''}[{key}]"]
+            node = node[key] if isinstance(node, list) and key < len(node) else None
+            if isinstance(node, dict) and isinstance(node.get("name"), str) and parts:
+                parts[-1] += f" ({node['name']})"
+        else:
+            parts.append(str(key))
+            node = node.get(key) if isinstance(node, dict) else None
+    return ".".join(parts)
+
+
+def _problem_text(error: dict) -> str:
+    kind, message = error["type"], error["msg"]
+    if kind == "extra_forbidden":
+        return "unknown field"
+    if kind == "missing":
+        return "missing field"
+    if kind == "literal_error":
+        return f"{message.removeprefix('Input should be ').lower()} expected, got {error['input']!r}"
+    if kind in ("finite_number", "float_parsing") or "finite" in message:
+        return f"must be a finite number, got {error.get('input')!r}"
+    return message.removeprefix("Value error, ")

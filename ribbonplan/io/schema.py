@@ -1,0 +1,247 @@
+"""Pydantic models of the scenario format ``ribbonplan/scenario-1`` (see ``FORMATS.md``).
+
+These models check the structure of a scenario file field by field: unknown keys, missing
+fields, non-finite numbers, non-positive sizes and limits, zero-length or non-perpendicular
+start frames. Geometric checks that need meshes (watertightness, containment, overlaps) live
+in :mod:`ribbonplan.io.scenario`. Lengths are millimetres, angles radians.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Annotated, Literal
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
+
+from ribbonplan.tolerances import PERPENDICULAR_TOLERANCE
+
+Vec3 = tuple[float, float, float]
+Positive = Annotated[float, Field(gt=0)]
+NonNegative = Annotated[float, Field(ge=0)]
+
+
+class Strict(BaseModel):
+    """Base model: unknown keys and non-finite numbers are errors; instances are frozen."""
+
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False, frozen=True)
+
+
+def _require_nonzero(value: Vec3) -> Vec3:
+    if math.hypot(*value) == 0.0:
+        raise ValueError("has zero length")
+    return value
+
+
+class BoxShape(Strict):
+    """Axis-aligned or rotated box; ``rotation`` rows form a 3x3 matrix whose columns are the
+    box axes in world coordinates (identity if absent)."""
+
+    center: Vec3
+    size: tuple[Positive, Positive, Positive]
+    rotation: tuple[Vec3, Vec3, Vec3] | None = None
+
+    @field_validator("rotation")
+    @classmethod
+    def _orthonormal(cls, value: tuple[Vec3, Vec3, Vec3] | None):
+        if value is None:
+            return value
+        matrix = np.asarray(value, dtype=float)
+        if not np.allclose(matrix @ matrix.T, np.eye(3), atol=1e-6):
+            raise ValueError("is not orthonormal (R R^T differs from I by more than 1e-6)")
+        if np.linalg.det(matrix) < 0:
+            raise ValueError("is a reflection (determinant -1), not a rotation")
+        return value
+
+
+class CylinderShape(Strict):
+    """Solid cylinder; ``center`` is the midpoint of its axis segment of length ``height``."""
+
+    center: Vec3
+    axis: Vec3
+    radius: Positive
+    height: Positive
+
+    _nonzero_axis = field_validator("axis")(_require_nonzero)
+
+
+class SphereShape(Strict):
+    """Solid ball."""
+
+    center: Vec3
+    radius: Positive
+
+
+class MeshShape(Strict):
+    """Closed triangle mesh read from ``path`` (STL, OBJ or PLY), relative to the scenario."""
+
+    path: str = Field(min_length=1)
+
+
+class Shape(Strict):
+    """Exactly one of ``box``, ``cylinder``, ``sphere``, ``mesh`` or ``union``."""
+
+    box: BoxShape | None = None
+    cylinder: CylinderShape | None = None
+    sphere: SphereShape | None = None
+    mesh: MeshShape | None = None
+    union: list[Shape] | None = Field(default=None, min_length=1)
+
+    @model_validator(mode="after")
+    def _exactly_one(self) -> Shape:
+        given = [key for key in SHAPE_KEYS if getattr(self, key) is not None]
+        if len(given) != 1:
+            raise ValueError(
+                f"a shape needs exactly one of {', '.join(SHAPE_KEYS)}; got "
+                + (", ".join(given) if given else "none")
+            )
+        return self
+
+    @property
+    def kind(self) -> str:
+        """The shape's key: ``box``, ``cylinder``, ``sphere``, ``mesh`` or ``union``."""
+        return next(key for key in SHAPE_KEYS if getattr(self, key) is not None)
+
+
+SHAPE_KEYS = ("box", "cylinder", "sphere", "mesh", "union")
+
+
+class ExitAngle(Strict):
+    """Common field of entry regions: the largest angle (rad) between the last tangent and
+    the outward normal, in (0, pi/2]."""
+
+    max_exit_angle: Annotated[float, Field(gt=0, le=math.pi / 2 + 1e-12)] = math.pi / 2
+
+
+class DiskEntry(ExitAngle):
+    """Disk of ``radius`` centred at ``center``; ``normal`` points out of the implant."""
+
+    center: Vec3
+    normal: Vec3
+    radius: Positive
+
+    _nonzero_normal = field_validator("normal")(_require_nonzero)
+
+
+class RectangleEntry(ExitAngle):
+    """Rectangle centred at ``center``, side ``size[0]`` along ``u``, ``size[1]`` along
+    ``normal x u``; ``normal`` points out of the implant and must be perpendicular to ``u``."""
+
+    center: Vec3
+    normal: Vec3
+    u: Vec3
+    size: tuple[Positive, Positive]
+
+    _nonzero = field_validator("normal", "u")(_require_nonzero)
+
+    @model_validator(mode="after")
+    def _u_in_plane(self) -> RectangleEntry:
+        cosine = _cosine(self.normal, self.u)
+        if abs(cosine) > PERPENDICULAR_TOLERANCE:
+            raise ValueError(f"u is not perpendicular to normal (normalised dot product {cosine:.3g})")
+        return self
+
+
+class Entry(Strict):
+    """Exactly one of ``disk`` or ``rectangle``."""
+
+    disk: DiskEntry | None = None
+    rectangle: RectangleEntry | None = None
+
+    @model_validator(mode="after")
+    def _exactly_one(self) -> Entry:
+        if (self.disk is None) == (self.rectangle is None):
+            raise ValueError("entry needs exactly one of disk or rectangle")
+        return self
+
+
+class Channel(Strict):
+    """Channel pitch (width along the binormal) and ribbon thickness (along the normal), mm."""
+
+    pitch: Positive
+    thickness: Positive
+
+
+class Limits(Strict):
+    """Bounds on each step and on the totals (mm, 1/mm, rad)."""
+
+    max_step: Positive
+    max_curvature: Positive
+    max_torsion: Positive
+    max_total_curvature: Positive
+    max_total_torsion: Positive
+
+
+class Weights(Strict):
+    """Objective weights alpha_kappa (curvature) and alpha_tau (torsion)."""
+
+    curvature: NonNegative = 1.0
+    torsion: NonNegative = 1.0
+
+
+class Coverage(Strict):
+    """Spacing (mm) of the tumour-point grid used by coverage."""
+
+    grid: Positive = 1.0
+
+
+class StartPose(Strict):
+    """Start pose: cross-section centre, tangent (towards the entry) and binormal (width)."""
+
+    position: Vec3
+    tangent: Vec3
+    binormal: Vec3
+
+    _nonzero = field_validator("tangent", "binormal")(_require_nonzero)
+
+    @model_validator(mode="after")
+    def _perpendicular(self) -> StartPose:
+        cosine = _cosine(self.tangent, self.binormal)
+        if abs(cosine) > PERPENDICULAR_TOLERANCE:
+            raise ValueError(
+                f"binormal is not perpendicular to tangent (normalised dot product {cosine:.3g})"
+            )
+        return self
+
+
+class Ribbon(Strict):
+    """One ribbon: its name, channel count, start pose and dwell-segment length (mm)."""
+
+    name: str = Field(min_length=1)
+    channels: Annotated[int, Field(ge=1, strict=True)]
+    start: StartPose
+    dwell_length: NonNegative = 0.0
+
+
+class Scenario(Strict):
+    """A whole scenario file, ``format: ribbonplan/scenario-1``."""
+
+    format: Literal["ribbonplan/scenario-1"]
+    name: str = Field(min_length=1)
+    note: str | None = None
+    units: Literal["mm"]
+    implant: Shape
+    entry: Entry
+    obstacles: list[Shape] = Field(default_factory=list)
+    tumors: list[Shape] = Field(default_factory=list)
+    channel: Channel
+    clearance: NonNegative
+    limits: Limits
+    weights: Weights = Field(default_factory=Weights)
+    coverage: Coverage = Field(default_factory=Coverage)
+    ribbons: list[Ribbon] = Field(min_length=1)
+
+    @field_validator("ribbons")
+    @classmethod
+    def _unique_names(cls, ribbons: list[Ribbon]) -> list[Ribbon]:
+        seen: set[str] = set()
+        for ribbon in ribbons:
+            if ribbon.name in seen:
+                raise ValueError(f"ribbon name {ribbon.name!r} is used twice")
+            seen.add(ribbon.name)
+        return ribbons
+
+
+def _cosine(a: Vec3, b: Vec3) -> float:
+    va, vb = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+    return float(va @ vb / (np.linalg.norm(va) * np.linalg.norm(vb)))

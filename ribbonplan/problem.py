@@ -1,0 +1,93 @@
+"""The planning problem: a validated scenario with its geometry built, as plain frozen data.
+
+Lengths are millimetres, angles radians. Build one with
+:func:`ribbonplan.io.scenario.load_scenario`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import trimesh
+
+from ribbonplan.geometry.entry import EntryRegion
+from ribbonplan.geometry.shapes import ShapeGeometry
+from ribbonplan.io.schema import Limits, Scenario, Weights
+
+
+@dataclass(frozen=True)
+class RibbonSpec:
+    """What the scenario asks of one ribbon.
+
+    Attributes:
+        name: the ribbon's name.
+        channels: number of channels side by side.
+        width: ``channels * pitch`` along the binormal (mm).
+        thickness: extent along the normal (mm).
+        start: (4, 4) start pose ``[t n b p; 0 0 0 1]``, the proximal end of the dwell segment.
+        dwell_length: length of the straight dwell segment behind the start (mm).
+    """
+
+    name: str
+    channels: int
+    width: float
+    thickness: float
+    start: np.ndarray
+    dwell_length: float
+
+    @property
+    def pitch(self) -> float:
+        """Width of one channel (mm)."""
+        return self.width / self.channels
+
+    def channel_offsets(self) -> np.ndarray:
+        """(channels,) offsets (mm) of the channel centre lines along the binormal."""
+        return -self.width / 2 + (np.arange(self.channels) + 0.5) * self.pitch
+
+
+@dataclass(frozen=True)
+class Problem:
+    """Everything the planner, verifier and exporters need.
+
+    Attributes:
+        name: the scenario's name.
+        source: the scenario file, or ``None`` when built in memory.
+        scenario: the validated scenario model (for derived scenarios and reports).
+        implant: the implant shape.
+        extended_implant: the implant united with the entry region extruded outwards; the
+            clearance to the implant wall is measured to this mesh's boundary.
+        entry: the entry region.
+        obstacles: forbidden regions.
+        tumors: target volumes.
+        clearance: least distance between ribbons, obstacles and the implant wall (mm).
+        limits: step, curvature and torsion bounds.
+        weights: objective weights.
+        ribbons: the ribbons in the scenario's order.
+    """
+
+    name: str
+    source: Path | None
+    scenario: Scenario
+    implant: ShapeGeometry
+    extended_implant: trimesh.Trimesh
+    entry: EntryRegion
+    obstacles: tuple[ShapeGeometry, ...]
+    tumors: tuple[ShapeGeometry, ...]
+    clearance: float
+    limits: Limits
+    weights: Weights
+    ribbons: tuple[RibbonSpec, ...]
+
+    @property
+    def coverage_grid(self) -> float:
+        """Spacing (mm) of the tumour-point grid."""
+        return self.scenario.coverage.grid
+
+    def ribbon(self, name: str) -> RibbonSpec:
+        """The ribbon called ``name``; ``KeyError`` if there is none."""
+        for ribbon in self.ribbons:
+            if ribbon.name == name:
+                return ribbon
+        raise KeyError(name)

@@ -1,0 +1,354 @@
+"""The dense verifier: does a plan obey every rule of the plan contract (``FORMATS.md``)?
+
+Each solved ribbon is re-integrated from its controls and swept densely (cross-sections at
+most :data:`~ribbonplan.tolerances.VERIFY_SAMPLE_SPACING` apart, dwell segment included) into
+a closed tube mesh; the tube is checked against the implant's extended boundary, every
+obstacle and every other solved ribbon with coal's BVH queries. This shares the kinematics
+with the planner but none of its collision approximations. Lengths are millimetres, angles
+radians; tolerances are those of :mod:`ribbonplan.tolerances`.
+
+Rules (numbered as in ``FORMATS.md``; rule 0 is that the plan matches the scenario):
+0 the plan's ribbons are the scenario's, with the same channels, width, thickness, dwell;
+1 ``poses[0]`` is the start pose; 2 every step follows the kinematic model; 3 step bounds;
+4 total curvature and torsion; 5 inside the implant with clearance; 6 clear of obstacles;
+7 clear of other solved ribbons; 8 the entry rule.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+import trimesh
+
+from ribbonplan.geometry.collision import Solid, mesh_solid, near_contacts, solid_distance
+from ribbonplan.geometry.ribbon import cross_section_corners, dense_sweep, tube_mesh
+from ribbonplan.kinematics import propagate
+from ribbonplan.plan import SOLVED, Plan, RibbonPlan
+from ribbonplan.problem import Problem, RibbonSpec
+from ribbonplan.tolerances import (
+    DISTANCE_TOLERANCE,
+    POSE_TOLERANCE,
+    RELATIVE_BOUND_TOLERANCE,
+    VERIFY_SAMPLE_SPACING,
+)
+
+RULES = {
+    0: "matches scenario",
+    1: "start pose",
+    2: "kinematics",
+    3: "step bounds",
+    4: "totals",
+    5: "implant",
+    6: "obstacles",
+    7: "other ribbons",
+    8: "entry",
+}
+
+DWELL_STEP = -1  # the step index reported for the dwell segment
+
+
+@dataclass(frozen=True)
+class Violation:
+    """One broken rule.
+
+    Attributes:
+        rule: rule number (see :data:`RULES`).
+        ribbon: the ribbon's name.
+        step: the step where it happens (``-1`` the dwell segment), ``None`` for the ribbon.
+        message: what is wrong, with the numbers.
+    """
+
+    rule: int
+    ribbon: str
+    step: int | None
+    message: str
+
+    @property
+    def rule_name(self) -> str:
+        """The rule's short name."""
+        return RULES[self.rule]
+
+
+@dataclass(frozen=True)
+class RibbonReport:
+    """What the verifier found for one ribbon (figures in mm and rad; ``nan`` if unchecked).
+
+    Attributes:
+        name, status: the plan's ribbon name and status.
+        steps: number of steps T.
+        length: curve length, the sum of step lengths (mm).
+        total_curvature, total_torsion: sums of |turn| and |twist| angles (rad).
+        clearance_implant: least distance to the implant's extended boundary (negative outside).
+        clearance_obstacles: least signed distance to any obstacle (inf when there are none).
+        clearance_ribbons: least distance to another solved ribbon (inf when there are none).
+        violations: every broken rule.
+    """
+
+    name: str
+    status: str
+    steps: int
+    length: float
+    total_curvature: float
+    total_torsion: float
+    clearance_implant: float = math.nan
+    clearance_obstacles: float = math.inf
+    clearance_ribbons: float = math.inf
+    violations: tuple[Violation, ...] = ()
+
+    @property
+    def valid(self) -> bool:
+        """True when the ribbon is failed (nothing to check) or breaks no rule."""
+        return not self.violations
+
+
+@dataclass(frozen=True)
+class VerificationReport:
+    """The verdict on a whole plan."""
+
+    ribbons: tuple[RibbonReport, ...]
+    plan_violations: tuple[Violation, ...] = ()
+
+    @property
+    def valid(self) -> bool:
+        """True exactly when every solved ribbon is valid and the plan matches the scenario."""
+        return not self.plan_violations and all(report.valid for report in self.ribbons)
+
+    @property
+    def violations(self) -> list[Violation]:
+        """Every violation, plan-level first."""
+        return list(self.plan_violations) + [v for r in self.ribbons for v in r.violations]
+
+
+@dataclass
+class _Sweep:
+    """A solved ribbon's dense tube and the step index of each tube face and vertex."""
+
+    spec: RibbonSpec
+    tube: trimesh.Trimesh
+    solid: Solid
+    face_step: np.ndarray
+    vertex_step: np.ndarray
+    violations: list[Violation] = field(default_factory=list)
+
+
+def verify_plan(problem: Problem, plan: Plan) -> VerificationReport:
+    """Check every solved ribbon of ``plan`` against every rule; see the module docstring."""
+    plan_violations = _match_scenario(problem, plan)
+    checked = [r for r in plan.ribbons if r.status == SOLVED and _known(problem, r)]
+    sweeps = {r.name: _sweep(problem.ribbon(r.name), r, plan.delta) for r in checked}
+    for ribbon in checked:
+        sweep = sweeps[ribbon.name]
+        sweep.violations += _check_kinematics(problem, sweep.spec, ribbon, plan.delta)
+        sweep.violations += _check_entry(problem, sweep.spec, ribbon)
+    implant = _check_implant(problem, sweeps)
+    obstacles = _check_obstacles(problem, sweeps)
+    between = _check_between_ribbons(problem, sweeps)
+    reports = []
+    for ribbon in plan.ribbons:
+        sweep = sweeps.get(ribbon.name)
+        reports.append(_report(ribbon, plan.delta, sweep, implant, obstacles, between))
+    return VerificationReport(tuple(reports), tuple(plan_violations))
+
+
+def _known(problem: Problem, ribbon: RibbonPlan) -> bool:
+    return any(spec.name == ribbon.name for spec in problem.ribbons)
+
+
+def _match_scenario(problem: Problem, plan: Plan) -> list[Violation]:
+    found: list[Violation] = []
+    names = [ribbon.name for ribbon in plan.ribbons]
+    for spec in problem.ribbons:
+        if spec.name not in names:
+            found.append(Violation(0, spec.name, None, "the plan has no ribbon of this name"))
+    for ribbon in plan.ribbons:
+        if not _known(problem, ribbon):
+            found.append(Violation(0, ribbon.name, None, "the scenario has no ribbon of this name"))
+            continue
+        spec = problem.ribbon(ribbon.name)
+        for label, planned, wanted in (
+            ("channels", ribbon.channels, spec.channels),
+            ("width", ribbon.width, spec.width),
+            ("thickness", ribbon.thickness, spec.thickness),
+            ("dwell_length", ribbon.dwell_length, spec.dwell_length),
+        ):
+            if not math.isclose(planned, wanted, rel_tol=RELATIVE_BOUND_TOLERANCE, abs_tol=1e-9):
+                found.append(
+                    Violation(0, ribbon.name, None, f"{label} is {planned}, the scenario's {wanted}")
+                )
+    if len(set(names)) != len(names):
+        found.append(Violation(0, "", None, "a ribbon name appears twice in the plan"))
+    return found
+
+
+def _sweep(spec: RibbonSpec, ribbon: RibbonPlan, delta: float) -> _Sweep:
+    steps = ribbon.steps(delta)
+    # A wildly long step already breaks rule 3; sample it no finer than 10^4 cross-sections.
+    longest = 1e4 * VERIFY_SAMPLE_SPACING
+    counted = np.column_stack([np.clip(steps[:, 0], -longest, longest), steps[:, 1:]])
+    sweep = dense_sweep(spec, ribbon.poses, counted, VERIFY_SAMPLE_SPACING)
+    tube = tube_mesh(sweep.poses, spec.width, spec.thickness)
+    gap_step = sweep.step
+    face_step = np.concatenate([np.repeat(gap_step, 8), [DWELL_STEP] * 2, [gap_step[-1]] * 2])
+    vertex_step = np.repeat(np.concatenate([[DWELL_STEP], gap_step]), 4)
+    return _Sweep(spec, tube, mesh_solid(tube), face_step, vertex_step)
+
+
+def _check_kinematics(problem: Problem, spec: RibbonSpec, ribbon: RibbonPlan,
+                      delta: float) -> list[Violation]:
+    """Rules 1-4: start pose, step model, per-step bounds, totals."""
+    found: list[Violation] = []
+    name, limits = ribbon.name, problem.limits
+    if len(ribbon.poses) == 0:
+        return [Violation(1, name, None, "a solved ribbon has no poses")]
+    start_error = float(np.max(np.abs(ribbon.poses[0] - spec.start)))
+    if start_error > POSE_TOLERANCE:
+        found.append(Violation(1, name, 0, f"poses[0] differs from the start pose by {start_error:.3g}"))
+    steps = ribbon.steps(delta)
+    if len(steps) == 0:
+        return found
+    predicted = propagate(ribbon.poses[:-1], steps)
+    error = np.max(np.abs(predicted - ribbon.poses[1:]), axis=(1, 2))
+    for t in np.flatnonzero(error > POSE_TOLERANCE):
+        found.append(Violation(2, name, int(t), f"pose {t + 1} is {error[t]:.3g} off its control"))
+    grow = 1.0 + RELATIVE_BOUND_TOLERANCE
+    length, kappa, tau = steps[:, 0], ribbon.controls[:, 1], ribbon.controls[:, 2]
+    for t in np.flatnonzero((length <= 0) | (length > limits.max_step * grow)):
+        found.append(Violation(3, name, int(t), f"step length {length[t]:.6g} mm is outside "
+                                                f"(0, {limits.max_step}]"))
+    for t in np.flatnonzero(np.abs(kappa) > limits.max_curvature * grow):
+        found.append(Violation(3, name, int(t), f"|curvature| {abs(kappa[t]):.6g} exceeds "
+                                                f"{limits.max_curvature} 1/mm"))
+    for t in np.flatnonzero(np.abs(tau) > limits.max_torsion * grow):
+        found.append(Violation(3, name, int(t), f"|torsion| {abs(tau[t]):.6g} exceeds "
+                                                f"{limits.max_torsion} 1/mm"))
+    total_curvature, total_torsion = np.abs(steps[:, 1]).sum(), np.abs(steps[:, 2]).sum()
+    if total_curvature > limits.max_total_curvature * grow:
+        found.append(Violation(4, name, None, f"total curvature {total_curvature:.6g} rad exceeds "
+                                              f"{limits.max_total_curvature}"))
+    if total_torsion > limits.max_total_torsion * grow:
+        found.append(Violation(4, name, None, f"total torsion {total_torsion:.6g} rad exceeds "
+                                              f"{limits.max_total_torsion}"))
+    return found
+
+
+def _check_entry(problem: Problem, spec: RibbonSpec, ribbon: RibbonPlan) -> list[Violation]:
+    """Rule 8: the last pose on the entry plane, its cross-section inside, tangent outward."""
+    if len(ribbon.poses) == 0:
+        return []
+    entry, last = problem.entry, ribbon.poses[-1]
+    step = len(ribbon.poses) - 2
+    found: list[Violation] = []
+    offset = float(entry.plane_offset(last[:3, 3]))
+    if abs(offset) > DISTANCE_TOLERANCE:
+        found.append(Violation(8, ribbon.name, step, f"the last pose is {offset:.4f} mm off the "
+                                                     "entry plane"))
+    margin = float(entry.inside_margin(cross_section_corners(last, spec.width, spec.thickness)).min())
+    if margin < problem.clearance - DISTANCE_TOLERANCE:
+        found.append(Violation(8, ribbon.name, step, f"the last cross-section is {margin:.4f} mm "
+                               f"inside the entry region's edge, less than {problem.clearance}"))
+    cosine = float(last[:3, 0] @ entry.normal)
+    angle = float(entry.exit_angle(last[:3, 0]))
+    if cosine <= 0 or angle > entry.max_exit_angle * (1 + RELATIVE_BOUND_TOLERANCE):
+        found.append(Violation(8, ribbon.name, step, f"the last tangent is {angle:.4f} rad from "
+                               f"the entry normal (at most {entry.max_exit_angle:.4f}, pointing out)"))
+    return found
+
+
+def _contact_violations(sweep: _Sweep, faces: np.ndarray, distance: np.ndarray, need: float,
+                        rule: int, what: str) -> None:
+    """Record, per step, the least distance of the tube faces closer than ``need``."""
+    close = distance < need - DISTANCE_TOLERANCE
+    steps = sweep.face_step[faces[close]]
+    for step in np.unique(steps):
+        least = float(distance[close][steps == step].min())
+        text = "intersects" if least <= 0 else f"is {least:.4f} mm from"
+        sweep.violations.append(
+            Violation(rule, sweep.spec.name, int(step), f"{text} {what} (clearance {need})")
+        )
+
+
+def _check_implant(problem: Problem, sweeps: dict[str, _Sweep]) -> dict[str, float]:
+    """Rule 5; returns each ribbon's least clearance to the extended implant boundary."""
+    if not sweeps:
+        return {}
+    boundary = problem.extended_implant
+    boundary_solid = mesh_solid(boundary)
+    least: dict[str, float] = {}
+    for name, sweep in sweeps.items():
+        inside = boundary.contains(sweep.tube.vertices)
+        if not inside.all():
+            outside = np.flatnonzero(~inside)
+            for step in np.unique(sweep.vertex_step[outside]):
+                sweep.violations.append(Violation(5, name, int(step), "leaves the implant"))
+            least[name] = float(trimesh.proximity.signed_distance(boundary, sweep.tube.vertices[outside]).min())
+            continue
+        faces, _, distance = near_contacts(sweep.solid, boundary_solid, problem.clearance)
+        _contact_violations(sweep, faces, distance, problem.clearance, 5, "the implant wall")
+        least[name] = solid_distance(sweep.solid, boundary_solid)
+    return least
+
+
+def _check_obstacles(problem: Problem, sweeps: dict[str, _Sweep]) -> dict[str, float]:
+    """Rule 6; returns each ribbon's least signed distance to any obstacle."""
+    least = dict.fromkeys(sweeps, math.inf)
+    for obstacle in problem.obstacles:
+        for solid in obstacle.solids:
+            for name, sweep in sweeps.items():
+                faces, _, distance = near_contacts(sweep.solid, solid, problem.clearance)
+                _contact_violations(sweep, faces, distance, problem.clearance, 6, obstacle.label)
+                gap = solid_distance(sweep.solid, solid)
+                if solid.is_mesh and gap > 0 and _nested(sweep.tube, obstacle.mesh):
+                    sweep.violations.append(Violation(6, name, None, f"lies inside {obstacle.label}"))
+                    gap = -gap
+                least[name] = min(least[name], gap)
+    return least
+
+
+def _check_between_ribbons(problem: Problem, sweeps: dict[str, _Sweep]) -> dict[str, float]:
+    """Rule 7; returns each ribbon's least distance to another solved ribbon."""
+    least = dict.fromkeys(sweeps, math.inf)
+    names = list(sweeps)
+    for i, first in enumerate(names):
+        for second in names[i + 1:]:
+            a, b = sweeps[first], sweeps[second]
+            faces_a, faces_b, distance = near_contacts(a.solid, b.solid, problem.clearance)
+            _contact_violations(a, faces_a, distance, problem.clearance, 7, f"ribbon {second}")
+            _contact_violations(b, faces_b, distance, problem.clearance, 7, f"ribbon {first}")
+            gap = solid_distance(a.solid, b.solid)
+            if gap > 0 and _nested(a.tube, b.tube):
+                for sweep, other in ((a, second), (b, first)):
+                    sweep.violations.append(Violation(7, sweep.spec.name, None,
+                                                      f"one of it and ribbon {other} holds the other"))
+                gap = -gap
+            least[first], least[second] = min(least[first], gap), min(least[second], gap)
+    return least
+
+
+def _nested(first: trimesh.Trimesh, second: trimesh.Trimesh) -> bool:
+    """Whether one of two closed meshes whose surfaces do not meet lies inside the other."""
+    return bool(second.contains(first.vertices[:1])[0] or first.contains(second.vertices[:1])[0])
+
+
+def _report(ribbon: RibbonPlan, delta: float, sweep: _Sweep | None, implant: dict[str, float],
+            obstacles: dict[str, float], between: dict[str, float]) -> RibbonReport:
+    steps = ribbon.steps(delta) if len(ribbon.controls) else np.zeros((0, 3))
+    figures = dict(
+        name=ribbon.name,
+        status=ribbon.status,
+        steps=len(steps),
+        length=float(steps[:, 0].sum()),
+        total_curvature=float(np.abs(steps[:, 1]).sum()),
+        total_torsion=float(np.abs(steps[:, 2]).sum()),
+    )
+    if sweep is None:
+        return RibbonReport(**figures)
+    ordered = sorted(sweep.violations, key=lambda v: (v.rule, -2 if v.step is None else v.step))
+    return RibbonReport(
+        **figures,
+        clearance_implant=implant[ribbon.name],
+        clearance_obstacles=obstacles[ribbon.name],
+        clearance_ribbons=between[ribbon.name],
+        violations=tuple(ordered),
+    )
