@@ -103,31 +103,60 @@ def describe_problem(problem: Problem) -> list[Table]:
     overview.add_row("implant size", _vector(implant.extents) + " mm")
     overview.add_row("implant volume", f"{implant.volume / 1000:.2f} cm^3")
     entry = problem.entry
-    extent = f"radius {entry.radius:g}" if entry.kind == "disk" else (
-        f"size {2 * entry.half_size[0]:g} x {2 * entry.half_size[1]:g}")
-    overview.add_row("entry", f"{entry.kind} at {_vector(entry.center)}, normal "
-                     f"{_vector(entry.normal)}, {extent} mm, exit angle <= "
-                     f"{entry.max_exit_angle:.4f} rad")
+    extent = (
+        f"radius {entry.radius:g}"
+        if entry.kind == "disk"
+        else (f"size {2 * entry.half_size[0]:g} x {2 * entry.half_size[1]:g}")
+    )
+    overview.add_row(
+        "entry",
+        f"{entry.kind} at {_vector(entry.center)}, normal "
+        f"{_vector(entry.normal)}, {extent} mm, exit angle <= "
+        f"{entry.max_exit_angle:.4f} rad",
+    )
     for label, shapes in (("obstacles", problem.obstacles), ("tumours", problem.tumors)):
-        overview.add_row(label, "; ".join(
-            f"{shape.label}: {shape.mesh.volume / 1000:.2f} cm^3 at {_vector(shape.mesh.centroid)}"
-            for shape in shapes) or "none")
+        overview.add_row(
+            label,
+            "; ".join(
+                f"{shape.label}: {shape.mesh.volume / 1000:.2f} cm^3 "
+                f"at {_vector(shape.mesh.centroid)}"
+                for shape in shapes
+            )
+            or "none",
+        )
     overview.add_row("clearance", f"{problem.clearance:g} mm")
     limits = problem.limits
-    overview.add_row("limits", f"step <= {limits.max_step:g} mm, |kappa| <= "
-                     f"{limits.max_curvature:g} 1/mm, |tau| <= {limits.max_torsion:g} 1/mm, "
-                     f"total curvature <= {limits.max_total_curvature:.4f} rad, total torsion "
-                     f"<= {limits.max_total_torsion:.4f} rad")
-    overview.add_row("weights", f"curvature {problem.weights.curvature:g}, torsion "
-                     f"{problem.weights.torsion:g}")
+    overview.add_row(
+        "limits",
+        f"step <= {limits.max_step:g} mm, |kappa| <= "
+        f"{limits.max_curvature:g} 1/mm, |tau| <= {limits.max_torsion:g} 1/mm, "
+        f"total curvature <= {limits.max_total_curvature:.4f} rad, total torsion "
+        f"<= {limits.max_total_torsion:.4f} rad",
+    )
+    overview.add_row(
+        "weights", f"curvature {problem.weights.curvature:g}, torsion {problem.weights.torsion:g}"
+    )
     ribbons = Table(title="Ribbons")
-    for column in ("name", "channels", "width mm", "thickness mm", "dwell mm", "start mm",
-                   "tangent"):
+    for column in (
+        "name",
+        "channels",
+        "width mm",
+        "thickness mm",
+        "dwell mm",
+        "start mm",
+        "tangent",
+    ):
         ribbons.add_column(column)
     for ribbon in problem.ribbons:
-        ribbons.add_row(ribbon.name, str(ribbon.channels), f"{ribbon.width:g}",
-                        f"{ribbon.thickness:g}", f"{ribbon.dwell_length:g}",
-                        _vector(ribbon.start[:3, 3]), _vector(ribbon.start[:3, 0]))
+        ribbons.add_row(
+            ribbon.name,
+            str(ribbon.channels),
+            f"{ribbon.width:g}",
+            f"{ribbon.thickness:g}",
+            f"{ribbon.dwell_length:g}",
+            _vector(ribbon.start[:3, 3]),
+            _vector(ribbon.start[:3, 0]),
+        )
     return [overview, ribbons]
 
 
@@ -144,6 +173,7 @@ def run_verify(args: argparse.Namespace) -> int:
 
 def report_to_dict(report: VerificationReport) -> dict:
     """The JSON form of a verification report (infinite clearances become ``null``)."""
+
     def finite(value: float) -> float | None:
         return value if math.isfinite(value) else None
 
@@ -165,8 +195,13 @@ def report_to_dict(report: VerificationReport) -> dict:
             for r in report.ribbons
         ],
         "violations": [
-            {"rule": v.rule, "rule_name": v.rule_name, "ribbon": v.ribbon, "step": v.step,
-             "message": v.message}
+            {
+                "rule": v.rule,
+                "rule_name": v.rule_name,
+                "ribbon": v.ribbon,
+                "step": v.step,
+                "message": v.message,
+            }
             for v in report.violations
         ],
     }
@@ -175,25 +210,49 @@ def report_to_dict(report: VerificationReport) -> dict:
 def print_report(report: VerificationReport, console: Console) -> None:
     """Print the per-ribbon table and the violations of a verification report."""
     table = Table(title="Verification")
-    for column in ("ribbon", "status", "verdict", "steps", "length mm", "total curvature",
-                   "total torsion", "to implant mm", "to obstacles mm", "to ribbons mm"):
+    for column in (
+        "ribbon",
+        "status",
+        "verdict",
+        "steps",
+        "length mm",
+        "total curvature",
+        "total torsion",
+        "to implant mm",
+        "to obstacles mm",
+        "to ribbons mm",
+    ):
         table.add_column(column)
     for r in report.ribbons:
         verdict = "-" if r.status != "solved" else ("valid" if r.valid else "INVALID")
-        table.add_row(r.name, r.status, verdict, str(r.steps), f"{r.length:.2f}",
-                      f"{r.total_curvature:.4f}", f"{r.total_torsion:.4f}",
-                      _clearance(r.clearance_implant), _clearance(r.clearance_obstacles),
-                      _clearance(r.clearance_ribbons))
+        table.add_row(
+            r.name,
+            r.status,
+            verdict,
+            str(r.steps),
+            f"{r.length:.2f}",
+            f"{r.total_curvature:.4f}",
+            f"{r.total_torsion:.4f}",
+            _clearance(r.clearance_implant),
+            _clearance(r.clearance_obstacles),
+            _clearance(r.clearance_ribbons),
+        )
     console.print(table)
     violations = report.violations
     for v in violations[:MAX_LISTED_VIOLATIONS]:
         where = "" if v.step is None else (" dwell segment" if v.step < 0 else f" step {v.step}")
-        console.print(f"rule {v.rule} ({v.rule_name}) {v.ribbon}{where}: {v.message}",
-                      markup=False, highlight=False)
+        console.print(
+            f"rule {v.rule} ({v.rule_name}) {v.ribbon}{where}: {v.message}",
+            markup=False,
+            highlight=False,
+        )
     if len(violations) > MAX_LISTED_VIOLATIONS:
         console.print(f"... and {len(violations) - MAX_LISTED_VIOLATIONS} more (see --json)")
-    console.print("plan is VALID" if report.valid else f"plan is INVALID: {len(violations)} "
-                  "violation(s)", markup=False, highlight=False)
+    console.print(
+        "plan is VALID" if report.valid else f"plan is INVALID: {len(violations)} violation(s)",
+        markup=False,
+        highlight=False,
+    )
 
 
 def _clearance(value: float) -> str:

@@ -51,13 +51,32 @@ class RibbonPlan:
         return steps_from_controls(self.controls, delta)
 
     @classmethod
-    def from_steps(cls, name: str, status: str, channels: int, width: float, thickness: float,
-                   dwell_length: float, poses: np.ndarray, steps: np.ndarray, delta: float,
-                   **kwargs: Any) -> RibbonPlan:
+    def from_steps(
+        cls,
+        name: str,
+        status: str,
+        channels: int,
+        width: float,
+        thickness: float,
+        dwell_length: float,
+        poses: np.ndarray,
+        steps: np.ndarray,
+        delta: float,
+        **kwargs: Any,
+    ) -> RibbonPlan:
         """Build from per-step ``(s, k, w)`` (converted to controls for the given ``delta``)."""
         controls = controls_from_steps(steps, delta) if len(steps) else np.zeros((0, 3))
-        return cls(name, status, channels, width, thickness, dwell_length,
-                   np.asarray(poses, float), controls, **kwargs)
+        return cls(
+            name,
+            status,
+            channels,
+            width,
+            thickness,
+            dwell_length,
+            np.asarray(poses, float),
+            controls,
+            **kwargs,
+        )
 
 
 @dataclass(frozen=True)

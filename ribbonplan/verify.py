@@ -175,7 +175,9 @@ def _match_scenario(problem: Problem, plan: Plan) -> list[Violation]:
         ):
             if not math.isclose(planned, wanted, rel_tol=RELATIVE_BOUND_TOLERANCE, abs_tol=1e-9):
                 found.append(
-                    Violation(0, ribbon.name, None, f"{label} is {planned}, the scenario's {wanted}")
+                    Violation(
+                        0, ribbon.name, None, f"{label} is {planned}, the scenario's {wanted}"
+                    )
                 )
     if len(set(names)) != len(names):
         found.append(Violation(0, "", None, "a ribbon name appears twice in the plan"))
@@ -195,8 +197,9 @@ def _sweep(spec: RibbonSpec, ribbon: RibbonPlan, delta: float) -> _Sweep:
     return _Sweep(spec, tube, mesh_solid(tube), face_step, vertex_step)
 
 
-def _check_kinematics(problem: Problem, spec: RibbonSpec, ribbon: RibbonPlan,
-                      delta: float) -> list[Violation]:
+def _check_kinematics(
+    problem: Problem, spec: RibbonSpec, ribbon: RibbonPlan, delta: float
+) -> list[Violation]:
     """Rules 1-4: start pose, step model, per-step bounds, totals."""
     found: list[Violation] = []
     name, limits = ribbon.name, problem.limits
@@ -204,7 +207,9 @@ def _check_kinematics(problem: Problem, spec: RibbonSpec, ribbon: RibbonPlan,
         return [Violation(1, name, None, "a solved ribbon has no poses")]
     start_error = float(np.max(np.abs(ribbon.poses[0] - spec.start)))
     if start_error > POSE_TOLERANCE:
-        found.append(Violation(1, name, 0, f"poses[0] differs from the start pose by {start_error:.3g}"))
+        found.append(
+            Violation(1, name, 0, f"poses[0] differs from the start pose by {start_error:.3g}")
+        )
     steps = ribbon.steps(delta)
     if len(steps) == 0:
         return found
@@ -215,21 +220,45 @@ def _check_kinematics(problem: Problem, spec: RibbonSpec, ribbon: RibbonPlan,
     grow = 1.0 + RELATIVE_BOUND_TOLERANCE
     length, kappa, tau = steps[:, 0], ribbon.controls[:, 1], ribbon.controls[:, 2]
     for t in np.flatnonzero((length <= 0) | (length > limits.max_step * grow)):
-        found.append(Violation(3, name, int(t), f"step length {length[t]:.6g} mm is outside "
-                                                f"(0, {limits.max_step}]"))
+        found.append(
+            Violation(
+                3, name, int(t), f"step length {length[t]:.6g} mm is outside (0, {limits.max_step}]"
+            )
+        )
     for t in np.flatnonzero(np.abs(kappa) > limits.max_curvature * grow):
-        found.append(Violation(3, name, int(t), f"|curvature| {abs(kappa[t]):.6g} exceeds "
-                                                f"{limits.max_curvature} 1/mm"))
+        found.append(
+            Violation(
+                3,
+                name,
+                int(t),
+                f"|curvature| {abs(kappa[t]):.6g} exceeds {limits.max_curvature} 1/mm",
+            )
+        )
     for t in np.flatnonzero(np.abs(tau) > limits.max_torsion * grow):
-        found.append(Violation(3, name, int(t), f"|torsion| {abs(tau[t]):.6g} exceeds "
-                                                f"{limits.max_torsion} 1/mm"))
+        found.append(
+            Violation(
+                3, name, int(t), f"|torsion| {abs(tau[t]):.6g} exceeds {limits.max_torsion} 1/mm"
+            )
+        )
     total_curvature, total_torsion = np.abs(steps[:, 1]).sum(), np.abs(steps[:, 2]).sum()
     if total_curvature > limits.max_total_curvature * grow:
-        found.append(Violation(4, name, None, f"total curvature {total_curvature:.6g} rad exceeds "
-                                              f"{limits.max_total_curvature}"))
+        found.append(
+            Violation(
+                4,
+                name,
+                None,
+                f"total curvature {total_curvature:.6g} rad exceeds {limits.max_total_curvature}",
+            )
+        )
     if total_torsion > limits.max_total_torsion * grow:
-        found.append(Violation(4, name, None, f"total torsion {total_torsion:.6g} rad exceeds "
-                                              f"{limits.max_total_torsion}"))
+        found.append(
+            Violation(
+                4,
+                name,
+                None,
+                f"total torsion {total_torsion:.6g} rad exceeds {limits.max_total_torsion}",
+            )
+        )
     return found
 
 
@@ -242,22 +271,40 @@ def _check_entry(problem: Problem, spec: RibbonSpec, ribbon: RibbonPlan) -> list
     found: list[Violation] = []
     offset = float(entry.plane_offset(last[:3, 3]))
     if abs(offset) > DISTANCE_TOLERANCE:
-        found.append(Violation(8, ribbon.name, step, f"the last pose is {offset:.4f} mm off the "
-                                                     "entry plane"))
-    margin = float(entry.inside_margin(cross_section_corners(last, spec.width, spec.thickness)).min())
+        found.append(
+            Violation(8, ribbon.name, step, f"the last pose is {offset:.4f} mm off the entry plane")
+        )
+    margin = float(
+        entry.inside_margin(cross_section_corners(last, spec.width, spec.thickness)).min()
+    )
     if margin < problem.clearance - DISTANCE_TOLERANCE:
-        found.append(Violation(8, ribbon.name, step, f"the last cross-section is {margin:.4f} mm "
-                               f"inside the entry region's edge, less than {problem.clearance}"))
+        found.append(
+            Violation(
+                8,
+                ribbon.name,
+                step,
+                f"the last cross-section is {margin:.4f} mm "
+                f"inside the entry region's edge, less than {problem.clearance}",
+            )
+        )
     cosine = float(last[:3, 0] @ entry.normal)
     angle = float(entry.exit_angle(last[:3, 0]))
     if cosine <= 0 or angle > entry.max_exit_angle * (1 + RELATIVE_BOUND_TOLERANCE):
-        found.append(Violation(8, ribbon.name, step, f"the last tangent is {angle:.4f} rad from "
-                               f"the entry normal (at most {entry.max_exit_angle:.4f}, pointing out)"))
+        found.append(
+            Violation(
+                8,
+                ribbon.name,
+                step,
+                f"the last tangent is {angle:.4f} rad from "
+                f"the entry normal (at most {entry.max_exit_angle:.4f}, pointing out)",
+            )
+        )
     return found
 
 
-def _contact_violations(sweep: _Sweep, faces: np.ndarray, distance: np.ndarray, need: float,
-                        rule: int, what: str) -> None:
+def _contact_violations(
+    sweep: _Sweep, faces: np.ndarray, distance: np.ndarray, need: float, rule: int, what: str
+) -> None:
     """Record, per step, the least distance of the tube faces closer than ``need``."""
     close = distance < need - DISTANCE_TOLERANCE
     steps = sweep.face_step[faces[close]]
@@ -282,7 +329,9 @@ def _check_implant(problem: Problem, sweeps: dict[str, _Sweep]) -> dict[str, flo
             outside = np.flatnonzero(~inside)
             for step in np.unique(sweep.vertex_step[outside]):
                 sweep.violations.append(Violation(5, name, int(step), "leaves the implant"))
-            least[name] = float(trimesh.proximity.signed_distance(boundary, sweep.tube.vertices[outside]).min())
+            least[name] = float(
+                trimesh.proximity.signed_distance(boundary, sweep.tube.vertices[outside]).min()
+            )
             continue
         faces, _, distance = near_contacts(sweep.solid, boundary_solid, problem.clearance)
         _contact_violations(sweep, faces, distance, problem.clearance, 5, "the implant wall")
@@ -300,7 +349,9 @@ def _check_obstacles(problem: Problem, sweeps: dict[str, _Sweep]) -> dict[str, f
                 _contact_violations(sweep, faces, distance, problem.clearance, 6, obstacle.label)
                 gap = solid_distance(sweep.solid, solid)
                 if solid.is_mesh and gap > 0 and _nested(sweep.tube, obstacle.mesh):
-                    sweep.violations.append(Violation(6, name, None, f"lies inside {obstacle.label}"))
+                    sweep.violations.append(
+                        Violation(6, name, None, f"lies inside {obstacle.label}")
+                    )
                     gap = -gap
                 least[name] = min(least[name], gap)
     return least
@@ -311,7 +362,7 @@ def _check_between_ribbons(problem: Problem, sweeps: dict[str, _Sweep]) -> dict[
     least = dict.fromkeys(sweeps, math.inf)
     names = list(sweeps)
     for i, first in enumerate(names):
-        for second in names[i + 1:]:
+        for second in names[i + 1 :]:
             a, b = sweeps[first], sweeps[second]
             faces_a, faces_b, distance = near_contacts(a.solid, b.solid, problem.clearance)
             _contact_violations(a, faces_a, distance, problem.clearance, 7, f"ribbon {second}")
@@ -319,8 +370,14 @@ def _check_between_ribbons(problem: Problem, sweeps: dict[str, _Sweep]) -> dict[
             gap = solid_distance(a.solid, b.solid)
             if gap > 0 and _nested(a.tube, b.tube):
                 for sweep, other in ((a, second), (b, first)):
-                    sweep.violations.append(Violation(7, sweep.spec.name, None,
-                                                      f"one of it and ribbon {other} holds the other"))
+                    sweep.violations.append(
+                        Violation(
+                            7,
+                            sweep.spec.name,
+                            None,
+                            f"one of it and ribbon {other} holds the other",
+                        )
+                    )
                 gap = -gap
             least[first], least[second] = min(least[first], gap), min(least[second], gap)
     return least
@@ -331,8 +388,14 @@ def _nested(first: trimesh.Trimesh, second: trimesh.Trimesh) -> bool:
     return bool(second.contains(first.vertices[:1])[0] or first.contains(second.vertices[:1])[0])
 
 
-def _report(ribbon: RibbonPlan, delta: float, sweep: _Sweep | None, implant: dict[str, float],
-            obstacles: dict[str, float], between: dict[str, float]) -> RibbonReport:
+def _report(
+    ribbon: RibbonPlan,
+    delta: float,
+    sweep: _Sweep | None,
+    implant: dict[str, float],
+    obstacles: dict[str, float],
+    between: dict[str, float],
+) -> RibbonReport:
     steps = ribbon.steps(delta) if len(ribbon.controls) else np.zeros((0, 3))
     figures = dict(
         name=ribbon.name,

@@ -672,3 +672,51 @@ def _nearest_centre_pair(a: ConvexPieces, b: ConvexPieces, narrow: _NarrowPhase)
     dc, nearest = b.kdtree.query(a.centers)
     i = int(np.argmin(dc - a.radii - b.radii[nearest]))
     return narrow.pairs(a, b, np.array([i]), np.array([nearest[i]]))
+
+
+# --------------------------------------------------------------------------- whole solids
+
+#: Most triangle pairs one :func:`near_contacts` call reports.
+MAX_CONTACTS = 200_000
+
+
+def solid_distance(first: Solid, second: Solid) -> float:
+    """Least distance (mm) between two solids; for BVH meshes the surfaces' distance, 0 when
+    they meet (coal measures meshes triangle by triangle), negative when primitives overlap."""
+    result = coal.DistanceResult()
+    return float(
+        coal.distance(
+            first.geometry,
+            first.transform,
+            second.geometry,
+            second.transform,
+            _distance_request(),
+            result,
+        )
+    )
+
+
+def near_contacts(
+    first: Solid, second: Solid, margin: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Every pair of primitives of two solids closer than ``margin`` mm (coal's collide with a
+    security margin, its BVHs doing the broad phase).
+
+    Returns:
+        (faces_first (n,), faces_second (n,), distance (n,)): triangle indices of BVH meshes
+        (-1 for a primitive shape) and the pair's signed distance in mm.
+    """
+    request = coal.CollisionRequest(coal.CollisionRequestFlag.CONTACT, MAX_CONTACTS)
+    request.security_margin = margin
+    result = coal.CollisionResult()
+    coal.collide(
+        first.geometry, first.transform, second.geometry, second.transform, request, result
+    )
+    contacts = result.getContacts()
+    faces_first = np.fromiter((c.b1 for c in contacts), dtype=np.int64, count=len(contacts))
+    faces_second = np.fromiter((c.b2 for c in contacts), dtype=np.int64, count=len(contacts))
+    # With a security margin coal reports each pair's signed distance in penetration_depth.
+    distance = np.fromiter(
+        (c.penetration_depth for c in contacts), dtype=float, count=len(contacts)
+    )
+    return faces_first, faces_second, distance

@@ -64,7 +64,9 @@ class DenseSweep:
     step: np.ndarray
 
 
-def dense_sweep(ribbon: RibbonSpec, poses: np.ndarray, steps: np.ndarray, spacing: float) -> DenseSweep:
+def dense_sweep(
+    ribbon: RibbonSpec, poses: np.ndarray, steps: np.ndarray, spacing: float
+) -> DenseSweep:
     """Sample every step of a ribbon with cross-sections at most ``spacing`` mm apart.
 
     Args:

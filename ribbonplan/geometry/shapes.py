@@ -65,7 +65,9 @@ def shape_mesh(shape: Shape, label: str, base_dir: Path) -> trimesh.Trimesh:
         return _sphere_mesh(shape.sphere.center, shape.sphere.radius)
     if kind == "mesh":
         return load_mesh(shape.mesh.path, f"{label}.mesh.path", base_dir)
-    parts = [shape_mesh(part, f"{label}.union[{i}]", base_dir) for i, part in enumerate(shape.union)]
+    parts = [
+        shape_mesh(part, f"{label}.union[{i}]", base_dir) for i, part in enumerate(shape.union)
+    ]
     return union_meshes(parts)
 
 

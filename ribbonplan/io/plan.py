@@ -20,8 +20,17 @@ from ribbonplan.errors import PlanFormatError
 from ribbonplan.plan import FAILED, SOLVED, Plan, RibbonPlan
 
 PLAN_FORMAT = "ribbonplan/plan-1"
-_RIBBON_KEYS = ("name", "status", "channels", "width", "thickness", "dwell_length", "poses",
-                "controls", "reason")
+_RIBBON_KEYS = (
+    "name",
+    "status",
+    "channels",
+    "width",
+    "thickness",
+    "dwell_length",
+    "poses",
+    "controls",
+    "reason",
+)
 
 
 def plan_to_dict(plan: Plan) -> dict[str, Any]:
@@ -149,7 +158,8 @@ def _number(data: dict, key: str, where: str) -> float:
 def _matrix(data: dict, key: str, width: int, where: str) -> np.ndarray:
     rows = data.get(key, [])
     shaped = isinstance(rows, list) and all(
-        isinstance(row, list) and len(row) == width
+        isinstance(row, list)
+        and len(row) == width
         and all(isinstance(x, int | float) and not isinstance(x, bool) for x in row)
         for row in rows
     )

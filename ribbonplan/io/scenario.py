@@ -25,8 +25,8 @@ from ribbonplan.geometry.collision import (
     ConvexPieces,
     boundary_clearance,
     distances_to_solid,
-    min_distance_between,
     mesh_solid,
+    min_distance_between,
 )
 from ribbonplan.geometry.entry import EntryRegion
 from ribbonplan.geometry.ribbon import dwell_vertices
@@ -40,8 +40,11 @@ from ribbonplan.tolerances import DISTANCE_TOLERANCE, ENTRY_ON_BOUNDARY_TOLERANC
 def builtin_scenarios() -> list[str]:
     """Names of the scenarios shipped with ribbonplan."""
     folder = resources.files("ribbonplan") / "scenarios"
-    return sorted(entry.name.removesuffix(".yaml") for entry in folder.iterdir()
-                  if entry.name.endswith(".yaml"))
+    return sorted(
+        entry.name.removesuffix(".yaml")
+        for entry in folder.iterdir()
+        if entry.name.endswith(".yaml")
+    )
 
 
 def resolve_scenario_path(source: str | Path) -> Path:
@@ -57,8 +60,9 @@ def resolve_scenario_path(source: str | Path) -> Path:
     if name in builtin_scenarios():
         return Path(str(resources.files("ribbonplan") / "scenarios" / f"{name}.yaml"))
     raise ScenarioError(
-        "", f"no scenario file {str(source)!r} and no built-in scenario of that name "
-        f"(built-in: {', '.join(builtin_scenarios())})"
+        "",
+        f"no scenario file {str(source)!r} and no built-in scenario of that name "
+        f"(built-in: {', '.join(builtin_scenarios())})",
     )
 
 
@@ -126,7 +130,9 @@ def build_problem(scenario: Scenario, path: Path | None) -> Problem:
         obstacles=tuple(
             build_shape(s, f"obstacles[{i}]", base_dir) for i, s in enumerate(scenario.obstacles)
         ),
-        tumors=tuple(build_shape(s, f"tumors[{i}]", base_dir) for i, s in enumerate(scenario.tumors)),
+        tumors=tuple(
+            build_shape(s, f"tumors[{i}]", base_dir) for i, s in enumerate(scenario.tumors)
+        ),
         clearance=scenario.clearance,
         limits=scenario.limits,
         weights=scenario.weights,
@@ -144,7 +150,8 @@ def _ribbon_spec(scenario: Scenario, ribbon) -> RibbonSpec:
         width=ribbon.channels * scenario.channel.pitch,
         thickness=scenario.channel.thickness,
         start=pose_from_frame(
-            np.asarray(start.position, float), np.asarray(start.tangent, float),
+            np.asarray(start.position, float),
+            np.asarray(start.tangent, float),
             np.asarray(start.binormal, float),
         ),
         dwell_length=ribbon.dwell_length,
@@ -175,16 +182,21 @@ def _check_dwell_segments(problem: Problem) -> None:
     vertices = np.stack([dwell_vertices(ribbon) for ribbon in problem.ribbons])
     pieces = ConvexPieces(vertices)
     single = [ConvexPieces(piece[None]) for piece in vertices]
-    wall = boundary_clearance(pieces, problem.extended_implant, mesh_solid(problem.extended_implant))
+    wall = boundary_clearance(
+        pieces, problem.extended_implant, mesh_solid(problem.extended_implant)
+    )
     need = problem.clearance - DISTANCE_TOLERANCE
     for i, ribbon in enumerate(problem.ribbons):
         where = f"ribbons[{i}] ({ribbon.name}).start"
         if wall.distance[i] < 0:
-            raise ScenarioError(where, "the start cross-section or dwell segment is outside the implant")
+            raise ScenarioError(
+                where, "the start cross-section or dwell segment is outside the implant"
+            )
         if wall.distance[i] < need:
             raise ScenarioError(
-                where, f"the dwell segment is {wall.distance[i]:.3f} mm from the implant wall, "
-                f"less than the clearance {problem.clearance}"
+                where,
+                f"the dwell segment is {wall.distance[i]:.3f} mm from the implant wall, "
+                f"less than the clearance {problem.clearance}",
             )
     for obstacle in problem.obstacles:
         for solid in obstacle.solids:
@@ -194,17 +206,19 @@ def _check_dwell_segments(problem: Problem) -> None:
                 state = "inside" if hit[i] < 0 else f"{hit[i]:.3f} mm from"
                 raise ScenarioError(
                     f"ribbons[{i}] ({ribbon.name}).start",
-                    f"the dwell segment is {state} {obstacle.label} (clearance {problem.clearance})",
+                    f"the dwell segment is {state} {obstacle.label} "
+                    f"(clearance {problem.clearance})",
                 )
     for i in range(len(problem.ribbons)):
         for j in range(i + 1, len(problem.ribbons)):
             gap = min_distance_between(single[i], single[j]).distance[0]
             if gap < need:
                 first, second = problem.ribbons[i].name, problem.ribbons[j].name
+                state = "overlaps" if gap <= 0 else f"is {gap:.3f} mm from"
                 raise ScenarioError(
                     f"ribbons[{j}] ({second}).start",
-                    f"the dwell segment is {max(gap, 0.0):.3f} mm from that of ribbons[{i}] "
-                    f"({first}), less than the clearance {problem.clearance}",
+                    f"the dwell segment {state} that of ribbons[{i}] ({first}) "
+                    f"(clearance {problem.clearance})",
                 )
 
 
@@ -231,7 +245,10 @@ def _problem_text(error: dict) -> str:
     if kind == "missing":
         return "missing field"
     if kind == "literal_error":
-        return f"{message.removeprefix('Input should be ').lower()} expected, got {error['input']!r}"
+        return (
+            f"{message.removeprefix('Input should be ').lower()} expected, got {error['input']!r}"
+        )
     if kind in ("finite_number", "float_parsing") or "finite" in message:
         return f"must be a finite number, got {error.get('input')!r}"
-    return message.removeprefix("Value error, ")
+    message = message.removeprefix("Value error, ")
+    return message.replace("Input should be", "must be").replace("List should have", "must have")

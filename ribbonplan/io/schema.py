@@ -138,7 +138,9 @@ class RectangleEntry(ExitAngle):
     def _u_in_plane(self) -> RectangleEntry:
         cosine = _cosine(self.normal, self.u)
         if abs(cosine) > PERPENDICULAR_TOLERANCE:
-            raise ValueError(f"u is not perpendicular to normal (normalised dot product {cosine:.3g})")
+            raise ValueError(
+                f"u is not perpendicular to normal (normalised dot product {cosine:.3g})"
+            )
         return self
 
 
