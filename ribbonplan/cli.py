@@ -262,7 +262,7 @@ def _clearance(value: float) -> str:
 
 
 def _vector(values) -> str:
-    return "(" + ", ".join(f"{float(x):.4g}" for x in values) + ")"
+    return "(" + ", ".join(f"{round(float(x), 6) + 0.0:.4g}" for x in values) + ")"
 
 
 if __name__ == "__main__":

@@ -23,7 +23,12 @@ import numpy as np
 import trimesh
 
 from ribbonplan.geometry.collision import Solid, mesh_solid, near_contacts, solid_distance
-from ribbonplan.geometry.ribbon import cross_section_corners, dense_sweep, tube_mesh
+from ribbonplan.geometry.ribbon import (
+    TUBE_FACES_PER_GAP,
+    cross_section_corners,
+    dense_sweep,
+    tube_mesh,
+)
 from ribbonplan.kinematics import propagate
 from ribbonplan.plan import SOLVED, Plan, RibbonPlan
 from ribbonplan.problem import Problem, RibbonSpec
@@ -192,8 +197,11 @@ def _sweep(spec: RibbonSpec, ribbon: RibbonPlan, delta: float) -> _Sweep:
     sweep = dense_sweep(spec, ribbon.poses, counted, VERIFY_SAMPLE_SPACING)
     tube = tube_mesh(sweep.poses, spec.width, spec.thickness)
     gap_step = sweep.step
-    face_step = np.concatenate([np.repeat(gap_step, 8), [DWELL_STEP] * 2, [gap_step[-1]] * 2])
-    vertex_step = np.repeat(np.concatenate([[DWELL_STEP], gap_step]), 4)
+    caps = [DWELL_STEP, DWELL_STEP, gap_step[-1], gap_step[-1]]
+    face_step = np.concatenate([np.repeat(gap_step, TUBE_FACES_PER_GAP), caps])
+    # Corner vertices first (4 per cross-section), then the side-quad centres (4 per gap).
+    section_step = np.concatenate([[DWELL_STEP], gap_step])
+    vertex_step = np.concatenate([np.repeat(section_step, 4), np.repeat(gap_step, 4)])
     return _Sweep(spec, tube, mesh_solid(tube), face_step, vertex_step)
 
 

@@ -89,24 +89,39 @@ def dense_sweep(
     return DenseSweep(samples, step)
 
 
+#: Triangles of a tube mesh between two consecutive cross-sections (4 sides, 4 each).
+TUBE_FACES_PER_GAP = 16
+
+
 def tube_mesh(poses: np.ndarray, width: float, thickness: float) -> trimesh.Trimesh:
     """Closed tube mesh through the cross-sections at ``poses`` (M, 4, 4), end caps included.
 
-    Face ``f < 8 * (M - 1)`` lies between cross-sections ``f // 8`` and ``f // 8 + 1``; the
-    last four faces are the caps.
+    Each side quad between consecutive cross-sections is split into four triangles about its
+    centre, which lies on the ruled surface the rectangle's edge sweeps, so a twisted quad
+    deviates from that surface four times less than with two triangles. Face
+    ``f < TUBE_FACES_PER_GAP * (M - 1)`` lies between cross-sections
+    ``f // TUBE_FACES_PER_GAP`` and the next; the last four faces are the end caps.
     """
     corners = cross_section_corners(poses, width, thickness)  # (M, 4, 3)
     count = len(corners)
-    base = 4 * np.arange(count - 1)[:, None]
     side = np.arange(4)
-    nxt = (side + 1) % 4
-    # Two triangles per side face, outward-facing for the corner order (+b+n, -b+n, -b-n, +b-n).
-    lower = np.stack([base + side, base + 4 + nxt, base + 4 + side], axis=-1)
-    upper = np.stack([base + side, base + nxt, base + 4 + nxt], axis=-1)
-    sides = np.stack([lower, upper], axis=2).reshape(-1, 3)
+    a = 4 * np.arange(count - 1)[:, None] + side  # (M-1, 4) corner j of section i
+    b = a - side + (side + 1) % 4  # corner j+1 of section i
+    c, d = b + 4, a + 4  # the same corners of section i+1
+    centres = (
+        corners[:-1]
+        + np.roll(corners[:-1], -1, axis=1)
+        + corners[1:]
+        + np.roll(corners[1:], -1, axis=1)
+    ) / 4.0
+    m = 4 * count + 4 * np.arange(count - 1)[:, None] + side
+    fan = np.stack(
+        [np.stack((*pair, m), axis=-1) for pair in ((a, b), (b, c), (c, d), (d, a))], axis=2
+    )  # (M-1, 4 sides, 4 triangles, 3)
     last = 4 * (count - 1)
     caps = np.array([[0, 2, 1], [0, 3, 2], [last, last + 1, last + 2], [last, last + 2, last + 3]])
-    mesh = trimesh.Trimesh(corners.reshape(-1, 3), np.vstack([sides, caps]), process=False)
+    vertices = np.vstack([corners.reshape(-1, 3), centres.reshape(-1, 3)])
+    mesh = trimesh.Trimesh(vertices, np.vstack([fan.reshape(-1, 3), caps]), process=False)
     if mesh.volume < 0:
         mesh.invert()
     return mesh
