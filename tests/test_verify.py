@@ -117,20 +117,24 @@ def test_rule_4_total_torsion(no_obstacle):
     assert rules_broken(no_obstacle, plan_of(no_obstacle, [steps])) == {4}
 
 
-def test_rule_5_implant_wall(tmp_path):
-    # A neck 3.2 mm wide halfway down: a vertical ribbon 2.5 mm thick keeps only 0.35 mm.
+def straight_through_neck(tmp_path, neck_width: float):
+    """One vertical ribbon (2.5 mm thick along x) through a neck ``neck_width`` mm wide
+    between z = 40 and 60; its report."""
     data = scenario_data("multi-ribbon")
     data["implant"] = {
         "union": [
             {"box": {"center": [0, 0, 20], "size": [60, 60, 40]}},
-            {"box": {"center": [0, 0, 50], "size": [3.2, 60, 20]}},
+            {"box": {"center": [0, 0, 50], "size": [neck_width, 60, 20]}},
             {"box": {"center": [0, 0, 80], "size": [60, 60, 40]}},
         ]
     }
     data["ribbons"] = [data["ribbons"][1]]
     problem = load_data(tmp_path, data)
-    plan = plan_of(problem, [steps_to_entry(problem, problem.ribbons[0])])
-    report = verify_plan(problem, plan)
+    return verify_plan(problem, plan_of(problem, [steps_to_entry(problem, problem.ribbons[0])]))
+
+
+def test_rule_5_implant_wall(tmp_path):
+    report = straight_through_neck(tmp_path, 3.2)  # keeps only 0.35 mm each side
     assert {v.rule for v in report.violations} == {5}
     assert report.ribbons[0].clearance_implant == pytest.approx(0.35, abs=1e-6)
     steps = {v.step for v in report.violations}
@@ -138,17 +142,7 @@ def test_rule_5_implant_wall(tmp_path):
 
 
 def test_rule_5_leaving_the_implant(tmp_path):
-    data = scenario_data("multi-ribbon")
-    data["implant"] = {
-        "union": [
-            {"box": {"center": [0, 0, 20], "size": [60, 60, 40]}},
-            {"box": {"center": [0, 0, 50], "size": [2.0, 60, 20]}},
-            {"box": {"center": [0, 0, 80], "size": [60, 60, 40]}},
-        ]
-    }
-    data["ribbons"] = [data["ribbons"][1]]
-    problem = load_data(tmp_path, data)
-    report = verify_plan(problem, plan_of(problem, [steps_to_entry(problem, problem.ribbons[0])]))
+    report = straight_through_neck(tmp_path, 2.0)
     assert {v.rule for v in report.violations} == {5}
     assert report.ribbons[0].clearance_implant < 0
 
