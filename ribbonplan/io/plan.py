@@ -10,6 +10,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import re
 import tempfile
 from pathlib import Path
 from typing import Any
@@ -63,11 +64,24 @@ def _ribbon_to_dict(ribbon: RibbonPlan) -> dict[str, Any]:
     return data
 
 
+_NUMBER_LIST = re.compile(r"\[\n\s*([-+0-9.eE]+(?:,\n\s*[-+0-9.eE]+)*)\n\s*\]")
+
+
+def plan_to_json(plan: Plan) -> str:
+    """The plan as JSON text: indented, with each list of numbers (a pose, a control) on one
+    line. Floats are written exactly (shortest round-trip form)."""
+    text = json.dumps(plan_to_dict(plan), indent=1, allow_nan=False)
+    def one_line(match: re.Match) -> str:
+        return "[" + ", ".join(number.strip() for number in match.group(1).split(",")) + "]"
+
+    return _NUMBER_LIST.sub(one_line, text) + "\n"
+
+
 def write_plan(plan: Plan, path: str | Path) -> Path:
     """Write ``plan`` as JSON to ``path`` atomically; returns the path."""
     target = Path(path)
     target.parent.mkdir(parents=True, exist_ok=True)
-    text = json.dumps(plan_to_dict(plan), indent=1, allow_nan=False) + "\n"
+    text = plan_to_json(plan)
     handle, temporary = tempfile.mkstemp(prefix=f".{target.name}.", dir=target.parent)
     try:
         with os.fdopen(handle, "w", encoding="utf-8") as stream:
