@@ -17,8 +17,14 @@ $(VENV)/.installed-test: $(BIN)/python pyproject.toml
 	$(BIN)/python -m pip install --quiet -e '.[test]'
 	touch $(VENV)/.installed $@
 
+DEMO_PLAN := out/implant-fig8.plan.json
+
 demo: $(VENV)/.installed
 	$(BIN)/ribbonplan inspect implant-fig8
+	$(BIN)/ribbonplan plan implant-fig8 --out $(DEMO_PLAN)
+	$(BIN)/ribbonplan verify implant-fig8 $(DEMO_PLAN)
+	$(BIN)/ribbonplan coverage implant-fig8 $(DEMO_PLAN)
+	@echo "demo outputs: plan $(DEMO_PLAN) (verified; see the tables above)"
 
 test: $(VENV)/.installed-test
 	$(BIN)/ruff check ribbonplan tests benchmarks

@@ -6,6 +6,8 @@ Exit codes (every command):
        field and the problem)
     2  bad usage (unknown option, missing argument)
     3  ``verify`` only: the plan breaks at least one rule
+    4  ``plan`` only: not every ribbon was solved (the plan is still written, with the failed
+       ribbons marked ``failed`` and their reasons)
 """
 
 from __future__ import annotations
@@ -16,18 +18,27 @@ import logging
 import math
 import sys
 from collections.abc import Sequence
+from contextlib import contextmanager, nullcontext
+from dataclasses import replace
 
+import numpy as np
 from rich.console import Console
+from rich.progress import Progress, SpinnerColumn, TaskID, TextColumn, TimeElapsedColumn
 from rich.table import Table
 
 from ribbonplan import __version__
-from ribbonplan.errors import RibbonplanError
-from ribbonplan.io.plan import read_plan
+from ribbonplan.errors import InputError, RibbonplanError
+from ribbonplan.evaluation.coverage import coverage
+from ribbonplan.io.plan import read_plan, write_plan
 from ribbonplan.io.scenario import builtin_scenarios, load_scenario
+from ribbonplan.plan import FAILED, SOLVED, Plan
+from ribbonplan.planning.rrt import RRTSettings, plan_rrt
+from ribbonplan.planning.sqp import SQPSettings, optimize
 from ribbonplan.problem import Problem
 from ribbonplan.verify import VerificationReport, verify_plan
 
-EXIT_OK, EXIT_BAD_INPUT, EXIT_USAGE, EXIT_INVALID_PLAN = 0, 1, 2, 3
+DEFAULT_COVERAGE_RADIUS = 21.0  # mm, the paper's headline radius (Sec. VII-B)
+EXIT_OK, EXIT_BAD_INPUT, EXIT_USAGE, EXIT_INVALID_PLAN, EXIT_NOT_SOLVED = 0, 1, 2, 3, 4
 MAX_LISTED_VIOLATIONS = 50
 
 log = logging.getLogger("ribbonplan")
@@ -60,7 +71,86 @@ def build_parser() -> argparse.ArgumentParser:
     verify.add_argument("plan", metavar="PLAN", help="plan file (ribbonplan/plan-1 JSON)")
     verify.add_argument("--json", action="store_true", help="print the report as JSON")
     verify.set_defaults(run=run_verify)
+
+    cover = commands.add_parser(
+        "coverage", parents=[common], help="tumour coverage by the dwell points of a plan"
+    )
+    _scenario_arguments(cover)
+    cover.add_argument("plan", metavar="PLAN", help="plan file (ribbonplan/plan-1 JSON)")
+    cover.add_argument(
+        "--eps",
+        type=float,
+        nargs="+",
+        default=[DEFAULT_COVERAGE_RADIUS],
+        metavar="E",
+        help=f"coverage radii in mm (default {DEFAULT_COVERAGE_RADIUS:g})",
+    )
+    cover.add_argument("--json", action="store_true", help="print the result as JSON")
+    cover.set_defaults(run=run_coverage)
+
+    plan = commands.add_parser(
+        "plan", parents=[common], help="plan the scenario's ribbons and write a verified plan"
+    )
+    _scenario_arguments(plan)
+    _plan_arguments(plan)
+    plan.set_defaults(run=run_plan)
     return parser
+
+
+def _plan_arguments(parser: argparse.ArgumentParser) -> None:
+    defaults = RRTSettings()
+    parser.add_argument("--out", required=True, metavar="PLAN", help="plan file to write (JSON)")
+    parser.add_argument(
+        "--stage",
+        choices=["full", "rrt"],
+        default="full",
+        help="full = RRT then SQP optimization; rrt = stage 1 only (default full)",
+    )
+    parser.add_argument(
+        "--optimizer",
+        choices=["simultaneous", "sequential"],
+        default=SQPSettings().mode,
+        help="optimize all ribbons in one problem, "
+        "or one at a time with the others fixed (default simultaneous)",
+    )
+    parser.add_argument(
+        "--init",
+        choices=["rrt", "straight"],
+        default="rrt",
+        help="start the optimizer from the RRT ribbons or from straight lines "
+        "along the start tangents (the paper's Fig. 6b; default rrt)",
+    )
+    parser.add_argument(
+        "--seed",
+        type=int,
+        default=defaults.seed,
+        help=f"random seed; the same seed gives the same plan (default {defaults.seed})",
+    )
+    parser.add_argument(
+        "--time-limit",
+        type=float,
+        default=defaults.time_limit,
+        metavar="S",
+        help=f"RRT time budget per ribbon in seconds (default {defaults.time_limit:g})",
+    )
+    parser.add_argument(
+        "--max-iterations",
+        type=int,
+        default=defaults.max_iterations,
+        metavar="N",
+        help=f"RRT iterations per ribbon (default {defaults.max_iterations})",
+    )
+    parser.add_argument(
+        "--order",
+        choices=["given", "farthest", "nearest"],
+        default=defaults.order,
+        help="order the ribbons are planned in: as "
+        "given, or farthest/nearest from the entry first (default "
+        f"{defaults.order})",
+    )
+    parser.add_argument(
+        "-q", "--quiet", action="store_true", help="no progress display and no summary table"
+    )
 
 
 def _scenario_arguments(parser: argparse.ArgumentParser) -> None:
@@ -169,6 +259,166 @@ def run_verify(args: argparse.Namespace) -> int:
     else:
         print_report(report, Console())
     return EXIT_OK if report.valid else EXIT_INVALID_PLAN
+
+
+def run_plan(args: argparse.Namespace) -> int:
+    """``ribbonplan plan SCENARIO --out PLAN``: plan, verify, write atomically, summarise."""
+    problem = load_scenario(args.scenario, channels=args.channels)
+    try:
+        settings = RRTSettings(
+            seed=args.seed,
+            time_limit=args.time_limit,
+            max_iterations=args.max_iterations,
+            order=args.order,
+        )
+    except ValueError as error:
+        raise InputError("options", str(error)) from error
+    console = Console(stderr=True, quiet=args.quiet)
+    show_progress = not args.quiet and console.is_terminal
+    rrt = None
+    if args.init == "rrt" or args.stage == "rrt":
+        with _planner_progress(problem, console, enabled=show_progress) as progress:
+            rrt = plan_rrt(problem, settings, progress=progress)
+    stages = [f"RRT {rrt.time:.2f} s"] if rrt is not None else []
+    if args.stage == "rrt":
+        plan = rrt.to_plan(problem)
+    else:
+        with console.status("optimizing", spinner="dots") if show_progress else nullcontext():
+            optimized = optimize(problem, rrt, SQPSettings(mode=args.optimizer))
+        for message in optimized.messages:
+            log.warning("%s", message)
+        stages.append(
+            f"SQP {optimized.time:.2f} s, {optimized.iterations} iterations, "
+            f"objective {optimized.objective_before:.4g} -> "
+            f"{optimized.objective:.4g} rad^2 ({optimized.status})"
+        )
+        plan = optimized.to_plan(problem)
+    plan = verified_plan(problem, plan)
+    write_plan(plan, args.out)
+    print_plan_summary(plan, console)
+    console.print("; ".join(stages), markup=False, highlight=False)
+    console.print(f"plan written to {args.out} ({plan.status})", markup=False, highlight=False)
+    return EXIT_OK if plan.status == SOLVED else EXIT_NOT_SOLVED
+
+
+def verified_plan(problem: Problem, plan: Plan) -> Plan:
+    """``plan`` with every solved ribbon that fails the verifier marked failed, with the
+    reason; planner output should always pass, so this also logs an error."""
+    while True:
+        report = verify_plan(problem, plan)
+        broken = {r.name: r.violations[0] for r in report.ribbons if r.violations}
+        if not broken:
+            return plan
+        for name, violation in broken.items():
+            log.error("planner bug: ribbon %s fails verification: %s", name, violation.message)
+        plan = replace(
+            plan,
+            ribbons=tuple(
+                replace(
+                    r,
+                    status=FAILED,
+                    reason=f"failed verification: rule {broken[r.name].rule} "
+                    f"({broken[r.name].rule_name}): {broken[r.name].message}",
+                )
+                if r.name in broken
+                else r
+                for r in plan.ribbons
+            ),
+        )
+
+
+@contextmanager
+def _planner_progress(problem: Problem, console: Console, enabled: bool):
+    """A progress callback for the planner: one rich progress line per ribbon."""
+    if not enabled:
+        yield None
+        return
+    columns = (
+        TextColumn("{task.description}"),
+        SpinnerColumn(),
+        TextColumn("{task.fields[info]}"),
+        TimeElapsedColumn(),
+    )
+    with Progress(*columns, console=console, transient=True) as bar:
+        tasks: dict[str, TaskID] = {}
+
+        def update(name: str, iteration: int, tree_size: int) -> None:
+            if name not in tasks:
+                tasks[name] = bar.add_task(f"ribbon {name}", info="")
+            bar.update(tasks[name], info=f"{iteration} iterations, {tree_size} nodes")
+
+        yield update
+
+
+def print_plan_summary(plan: Plan, console: Console) -> None:
+    """Per ribbon: status, steps, length, total curvature and torsion, reason."""
+    table = Table(title=f"Plan {plan.scenario}: {plan.status}")
+    for column in (
+        "ribbon",
+        "status",
+        "steps",
+        "length mm",
+        "total curvature",
+        "total torsion",
+        "reason",
+    ):
+        table.add_column(column)
+    for ribbon in plan.ribbons:
+        steps = ribbon.steps(plan.delta) if len(ribbon.controls) else np.zeros((0, 3))
+        table.add_row(
+            ribbon.name,
+            ribbon.status,
+            str(len(steps)),
+            f"{steps[:, 0].sum():.2f}",
+            f"{np.abs(steps[:, 1]).sum():.4f}",
+            f"{np.abs(steps[:, 2]).sum():.4f}",
+            ribbon.reason or "",
+        )
+    console.print(table)
+
+
+def run_coverage(args: argparse.Namespace) -> int:
+    """``ribbonplan coverage SCENARIO PLAN``: covered fractions, the curve and eps_100."""
+    if any(not math.isfinite(e) or e < 0 for e in args.eps):
+        raise InputError("--eps", f"radii must be finite and non-negative, got {args.eps}")
+    problem = load_scenario(args.scenario, channels=args.channels)
+    result = coverage(problem, read_plan(args.plan))
+    fractions = result.fraction(np.asarray(args.eps))
+    if args.json:
+        print(
+            json.dumps(
+                {
+                    "coverage": [
+                        {"eps": e, "fraction": float(f)}
+                        for e, f in zip(args.eps, fractions, strict=True)
+                    ],
+                    "eps_100": result.eps_100 if math.isfinite(result.eps_100) else None,
+                    "tumour_points": result.tumour_points,
+                    "dwell_points": result.dwell_points,
+                },
+                indent=1,
+            )
+        )
+        return EXIT_OK
+    console = Console()
+    console.print(
+        f"{result.tumour_points} tumour points (grid {problem.coverage_grid:g} mm), "
+        f"{result.dwell_points} dwell points; eps_100 = {result.eps_100:.2f} mm"
+    )
+    table = Table(title="Coverage")
+    table.add_column("eps mm")
+    table.add_column("covered")
+    radii = sorted(set(args.eps) | set(_curve_radii(result.eps_100)))
+    for eps, fraction in zip(radii, result.fraction(np.asarray(radii)), strict=True):
+        table.add_row(f"{eps:g}", f"{100 * fraction:.1f} %")
+    console.print(table)
+    return EXIT_OK
+
+
+def _curve_radii(eps_100: float) -> list[float]:
+    """Radii of the coverage curve: every 2 mm up to full coverage."""
+    top = eps_100 if math.isfinite(eps_100) else 50.0
+    return [float(e) for e in np.arange(0.0, top + 2.0, 2.0)]
 
 
 def report_to_dict(report: VerificationReport) -> dict:

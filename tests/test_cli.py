@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import subprocess
 import sys
 from pathlib import Path
@@ -68,3 +69,38 @@ def test_console_script_installed():
         pytest.fail(f"console script missing at {script}")
     result = subprocess.run([str(script), "--version"], capture_output=True, text=True)
     assert result.returncode == 0
+
+
+def test_plan_writes_a_verified_plan_deterministically(tmp_path):
+    first, second = tmp_path / "a.json", tmp_path / "b.json"
+    for out in (first, second):
+        result = run("plan", "no-obstacle", "--out", str(out), "--seed", "3")
+        assert result.returncode == 0, result.stderr
+    assert first.read_bytes() == second.read_bytes()
+    assert "plan written to" in result.stderr and "Traceback" not in result.stderr
+    verified = run("verify", "no-obstacle", str(first))
+    assert verified.returncode == 0, verified.stdout
+
+
+def test_plan_quiet_prints_nothing(tmp_path):
+    result = run("plan", "no-obstacle", "--out", str(tmp_path / "p.json"), "-q")
+    assert result.returncode == 0 and result.stdout == "" and result.stderr == ""
+
+
+def test_plan_with_unsolved_ribbon_exits_4_and_keeps_the_others(tmp_path):
+    out = tmp_path / "p.json"
+    result = run("plan", "multi-ribbon", "--out", str(out), "--max-iterations", "3")
+    assert result.returncode == 4, result.stderr
+    plan = json.loads(out.read_text())
+    assert plan["status"] in ("partial", "failed")
+    assert all(r["status"] == "solved" or r["reason"] for r in plan["ribbons"])
+    assert run("verify", "multi-ribbon", str(out)).returncode == 0
+
+
+def test_failed_plan_run_leaves_earlier_output(tmp_path):
+    out = tmp_path / "p.json"
+    out.write_text("earlier")
+    result = run("plan", "no-such-scenario", "--out", str(out))
+    assert result.returncode == 1 and out.read_text() == "earlier"
+    bad = run("plan", "no-obstacle", "--out", str(out), "--time-limit", "-1")
+    assert bad.returncode == 1 and "time" in bad.stderr and out.read_text() == "earlier"

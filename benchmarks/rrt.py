@@ -1,0 +1,136 @@
+"""Benchmark of the stage-1 RRT: success and time on every built-in scenario, and Table I.
+
+For each scenario and seed the RRT plans every ribbon; a run succeeds when every ribbon is
+solved and the plan passes the dense verifier (:func:`ribbonplan.verify.verify_plan`). Times
+are the planner's own (verification excluded), in seconds. The paper's Table I row for the
+RRT is the mean time over the seeds on ``implant-fig8`` with 1..6 channels per ribbon.
+
+Run from the repository root, e.g.::
+
+    .venv/bin/python benchmarks/rrt.py --seeds 10
+    .venv/bin/python benchmarks/rrt.py --scenarios narrow-passage --seeds 20 --table-channels
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import shlex
+import statistics
+import sys
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+from ribbonplan.io.scenario import builtin_scenarios, load_scenario
+from ribbonplan.planning import RRTSettings, plan_rrt
+from ribbonplan.problem import Problem
+from ribbonplan.verify import verify_plan
+
+#: The paper's RRT times (s) for 1..6 channels per ribbon on implant-fig8 (Table I).
+PAPER_TABLE_I = {1: 0.6, 2: 1.1, 3: 3.5, 4: 9.6, 5: 16.7, 6: 38.4}
+
+
+@dataclass(frozen=True)
+class Run:
+    """One planner run: whether it succeeded, its time (s) and its iterations."""
+
+    success: bool
+    time: float
+    iterations: int
+
+
+def run_once(problem: Problem, seed: int, time_limit: float) -> Run:
+    """Plan ``problem`` with ``seed`` and verify the plan."""
+    result = plan_rrt(problem, RRTSettings(seed=seed, time_limit=time_limit))
+    valid = verify_plan(problem, result.to_plan(problem)).valid
+    iterations = sum(ribbon.iterations for ribbon in result.ribbons)
+    return Run(result.solved and valid, result.time, iterations)
+
+
+def run_seeds(problem: Problem, seeds: int, time_limit: float) -> list[Run]:
+    """One run per seed 0..seeds-1."""
+    return [run_once(problem, seed, time_limit) for seed in range(seeds)]
+
+
+def scenario_table(names: Sequence[str], seeds: int, time_limit: float) -> None:
+    """Print success, median and worst time of every scenario."""
+    print(f"\n{'scenario':16s} {'success':>8s} {'median s':>9s} {'worst s':>8s} {'iters':>7s}")
+    for name in names:
+        runs = run_seeds(load_scenario(name), seeds, time_limit)
+        times = [run.time for run in runs]
+        ok = sum(run.success for run in runs)
+        iterations = statistics.median(run.iterations for run in runs)
+        print(
+            f"{name:16s} {f'{ok}/{seeds}':>8s} {statistics.median(times):9.3f} "
+            f"{max(times):8.3f} {iterations:7.0f}",
+            flush=True,
+        )
+
+
+def table_one(channels: Sequence[int], seeds: int, time_limit: float) -> None:
+    """Print the RRT row of Table I: mean time over the seeds per channel count."""
+    print(f"\nTable I (implant-fig8), RRT time over {seeds} seeds")
+    print(f"{'channels':>8s} {'success':>8s} {'mean s':>8s} {'median s':>9s} {'paper s':>8s}")
+    for count in channels:
+        runs = run_seeds(load_scenario("implant-fig8", channels=count), seeds, time_limit)
+        times = [run.time for run in runs]
+        ok = sum(run.success for run in runs)
+        print(
+            f"{count:8d} {f'{ok}/{seeds}':>8s} {statistics.mean(times):8.3f} "
+            f"{statistics.median(times):9.3f} {PAPER_TABLE_I.get(count, float('nan')):8.1f}",
+            flush=True,
+        )
+
+
+def parse_channels(text: str) -> list[int]:
+    """``"1..6"``, ``"1-6"`` or ``"1,3,6"`` as a list of channel counts."""
+    for separator in ("..", "-"):
+        if separator in text:
+            first, last = text.split(separator)
+            return list(range(int(first), int(last) + 1))
+    return [int(part) for part in text.split(",") if part]
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The benchmark's command line."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--seeds", type=int, default=10, help="seeds 0..N-1 (default 10)")
+    parser.add_argument(
+        "--scenarios",
+        nargs="*",
+        default=None,
+        metavar="NAME",
+        help="built-in scenarios to run (default: all; give none to skip)",
+    )
+    parser.add_argument(
+        "--table-channels",
+        nargs="?",
+        const="1..6",
+        default="1..6",
+        metavar="RANGE",
+        help="channel counts of the Table I row, e.g. 1..6 or 1,3,6 (default 1..6; "
+        "'none' skips it)",
+    )
+    parser.add_argument(
+        "--time-limit", type=float, default=10.0, help="seconds per ribbon (default 10)"
+    )
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the benchmark; returns the exit code."""
+    args = build_parser().parse_args(argv)
+    print(f"command: {shlex.join([sys.executable, *sys.argv])}")
+    print(f"machine: {platform.platform()}, {platform.processor() or platform.machine()}, "
+          f"{os.cpu_count()} CPUs, Python {platform.python_version()}")  # fmt: skip
+    names = builtin_scenarios() if args.scenarios is None else args.scenarios
+    if names:
+        scenario_table(names, args.seeds, args.time_limit)
+    if args.table_channels != "none":
+        table_one(parse_channels(args.table_channels), args.seeds, args.time_limit)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,9 @@
+"""Planning: stage 1, the sequential RRT (paper Sec. V-A).
+
+Lengths are millimetres, angles radians, times seconds.
+"""
+
+from ribbonplan.planning import status
+from ribbonplan.planning.rrt import RibbonResult, RRTResult, RRTSettings, plan_rrt
+
+__all__ = ["RRTResult", "RRTSettings", "RibbonResult", "plan_rrt", "status"]

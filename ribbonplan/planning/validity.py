@@ -1,0 +1,489 @@
+"""What the RRT may add to a tree: conservative collision checks of swept ribbon pieces.
+
+An edge (one step ``(s, k, w)`` from a pose) sweeps the ribbon's cross-section along an arc.
+The planner cuts it into sub-pieces, each the convex hull of two cross-sections
+(:func:`edge_subdivision`); the true swept volume lies within a computed *hull error* of those
+hulls, so a sub-piece is accepted only when its hull keeps ``clearance + SAFETY_MARGIN +
+hull error`` from everything (the errors of two ribbon pieces add). Every check is a
+conservative broad phase first (an analytic depth bound inside the implant, AABB gaps,
+k-d trees and separating axes), and coal's signed distance only for what survives it.
+
+Containment needs no point-in-mesh test: every sub-piece shares a cross-section with the one
+before it, back to the start cross-section (checked once per ribbon), so a chain of pieces
+that never touches a surface stays on the side of it where it started (inside the implant,
+outside obstacles and other ribbons).
+
+Lengths are millimetres, angles radians.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import coal
+import numpy as np
+
+from ribbonplan.geometry.collision import ConvexPieces, Solid, mesh_solid
+from ribbonplan.geometry.entry import EntryRegion
+from ribbonplan.geometry.ribbon import cross_section_corners, piece_vertices
+from ribbonplan.io.schema import Shape
+from ribbonplan.kinematics import propagate
+from ribbonplan.problem import Problem
+from ribbonplan.tolerances import DISTANCE_TOLERANCE, TESSELLATION_TOLERANCE
+
+__all__ = [
+    "MAX_HULL_ERROR",
+    "SAFETY_MARGIN",
+    "FixedPieces",
+    "ImplantDepthBound",
+    "PieceChecker",
+    "edge_subdivision",
+    "edge_vertices",
+    "entry_fraction",
+    "entry_ok",
+    "path_pieces",
+]
+
+# ----------------------------------------------------------------------------- constants
+# The verifier accepts a distance down to clearance - DISTANCE_TOLERANCE (0.01 mm). The planner
+# demands clearance + SAFETY_MARGIN + the hull error of each piece, so that neither coal's
+# GJK/EPA accuracy, the implant's tessellation nor rounding can push a planned ribbon below
+# what the verifier accepts.
+
+#: Extra clearance (mm) the planner keeps beyond the scenario's, on top of the hull errors.
+SAFETY_MARGIN = 0.02
+#: Largest hull error (mm) of one sub-piece: edges are subdivided until their bound is below.
+MAX_HULL_ERROR = 0.025
+#: The implant meshes lie up to this far (mm) inside the analytic shapes the depth bound uses.
+_TESSELLATION_SLACK = TESSELLATION_TOLERANCE + 1e-6
+#: Entry plane offset (mm) that the shortened last step reaches.
+ENTRY_PLANE_TOLERANCE = 1e-10
+
+_IDENTITY = coal.Transform3s()
+
+
+# ----------------------------------------------------------------------------- edge geometry
+
+
+def corner_radius(width: float, thickness: float) -> float:
+    """Distance (mm) from a cross-section's centre to its corners."""
+    return math.hypot(width / 2, thickness / 2)
+
+
+def edge_subdivision(
+    steps: np.ndarray, radius: float, max_error: float = MAX_HULL_ERROR
+) -> tuple[np.ndarray, np.ndarray]:
+    """Sub-piece counts and hull errors of edges.
+
+    A corner at distance ``r <= radius`` from the centre line moves along
+    ``x(u) = p(u) + R(u) c`` with ``|x''| <= kappa + (kappa^2 + tau^2) r`` per mm of arc; the
+    hull of the two end cross-sections of a sub-piece of length ``h`` misses the swept volume
+    by at most ``|x''| h^2 / 8``, i.e. ``(|k| s + (k^2 + w^2) r) / (8 m^2)`` for a step of
+    ``m`` equal sub-pieces.
+
+    Args:
+        steps: ``(s, k, w)``, shape (E, 3): mm, rad, rad.
+        radius: the cross-section's corner radius (mm), :func:`corner_radius`.
+        max_error: the largest hull error (mm) allowed per sub-piece.
+
+    Returns:
+        ``counts`` (E,) sub-pieces per edge (>= 1) and ``errors`` (E,) the hull error bound
+        (mm) of each of its sub-pieces.
+    """
+    steps = np.atleast_2d(np.asarray(steps, dtype=float))
+    s, k, w = steps[:, 0], steps[:, 1], steps[:, 2]
+    spread = np.abs(k) * s + (k * k + w * w) * radius  # 8 m^2 * error
+    counts = np.maximum(1, np.ceil(np.sqrt(spread / (8.0 * max_error)) - 1e-12)).astype(int)
+    return counts, spread / (8.0 * counts * counts)
+
+
+def edge_vertices(
+    pose: np.ndarray, step: np.ndarray, count: int, width: float, thickness: float
+) -> np.ndarray:
+    """Vertices (count, 8, 3) of the sub-pieces of one edge (mm).
+
+    Args:
+        pose: (4, 4) pose at the start of the edge.
+        step: (3,) the edge's ``(s, k, w)``: mm, rad, rad.
+        count: number of equal sub-pieces.
+        width, thickness: the cross-section (mm).
+    """
+    fractions = np.linspace(0.0, 1.0, count + 1)
+    poses = propagate(pose, fractions[:, None] * np.asarray(step, float))
+    return piece_vertices(poses, width, thickness)
+
+
+def path_pieces(
+    poses: np.ndarray, steps: np.ndarray, width: float, thickness: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Sub-pieces of a whole ribbon path (not its dwell segment).
+
+    Args:
+        poses: (T+1, 4, 4) poses of the path, mm.
+        steps: (T, 3) its ``(s, k, w)``: mm, rad, rad.
+        width, thickness: the cross-section (mm).
+
+    Returns:
+        ``vertices`` (P, 8, 3) in mm and ``errors`` (P,) their hull errors (mm).
+    """
+    counts, errors = edge_subdivision(steps, corner_radius(width, thickness))
+    parts = [
+        edge_vertices(pose, step, count, width, thickness)
+        for pose, step, count in zip(poses[:-1], steps, counts, strict=True)
+    ]
+    vertices = np.concatenate(parts) if parts else np.zeros((0, 8, 3))
+    return vertices, np.repeat(errors, counts)
+
+
+# ----------------------------------------------------------------------------- entry (goal)
+
+
+def entry_fraction(poses: np.ndarray, steps: np.ndarray, entry: EntryRegion) -> np.ndarray:
+    """Fractions ``f`` in (0, 1] of steps that end exactly on the entry plane.
+
+    Each step must start inside (plane offset < 0) and end on or beyond the plane (offset
+    >= 0). The offset of ``pose @ exp(f * twist)`` is solved for by Newton's method on ``f``
+    (its derivative is ``s * t(f) . normal``), safeguarded by bisection, to
+    :data:`ENTRY_PLANE_TOLERANCE` mm.
+
+    Args:
+        poses: (n, 4, 4) poses at the start of the steps, mm.
+        steps: (n, 3) ``(s, k, w)``: mm, rad, rad.
+        entry: the entry region.
+
+    Returns:
+        (n,) fractions.
+    """
+    poses, steps = np.asarray(poses, float), np.asarray(steps, float)
+    low, high = np.zeros(len(steps)), np.ones(len(steps))
+    fraction = high.copy()
+    for _ in range(100):
+        ends = propagate(poses, fraction[:, None] * steps)
+        offset = entry.plane_offset(ends[:, :3, 3])
+        if np.all(np.abs(offset) <= ENTRY_PLANE_TOLERANCE):
+            break
+        above = offset > 0
+        high = np.where(above, fraction, high)
+        low = np.where(above, low, fraction)
+        slope = steps[:, 0] * (ends[:, :3, 0] @ entry.normal)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            newton = fraction - offset / slope
+        inside = (newton > low) & (newton < high) & np.isfinite(newton)
+        fraction = np.where(np.abs(offset) <= ENTRY_PLANE_TOLERANCE, fraction,
+                            np.where(inside, newton, 0.5 * (low + high)))  # fmt: skip
+    return fraction
+
+
+def entry_ok(pose: np.ndarray, width: float, thickness: float, entry: EntryRegion,
+             margin: float) -> bool:  # fmt: skip
+    """Whether a last pose (4, 4) on the entry plane obeys the entry rule (FORMATS rule 8).
+
+    Its cross-section's corners, projected on the plane, lie at least ``margin`` mm inside the
+    region's edge, and its tangent points out of the implant within ``max_exit_angle``.
+    """
+    corners = cross_section_corners(pose, width, thickness)
+    cosine = float(pose[:3, 0] @ entry.normal)
+    return bool(
+        entry.inside_margin(corners).min() >= margin
+        and cosine > 0
+        and entry.exit_angle(pose[:3, 0]) <= entry.max_exit_angle
+    )
+
+
+# ----------------------------------------------------------------------------- implant bound
+
+
+@dataclass(frozen=True)
+class _Box:
+    center: np.ndarray  # (3,)
+    axes: np.ndarray  # (3, 3) columns are the box axes
+    half: np.ndarray  # (3,)
+
+    def depth(self, points: np.ndarray) -> np.ndarray:
+        local = (points - self.center) @ self.axes
+        return np.min(self.half - np.abs(local), axis=-1)
+
+
+@dataclass(frozen=True)
+class _Cylinder:
+    center: np.ndarray  # (3,)
+    axis: np.ndarray  # (3,) unit
+    radius: float
+    half_height: float
+
+    def depth(self, points: np.ndarray) -> np.ndarray:
+        local = points - self.center
+        along = local @ self.axis
+        radial = np.linalg.norm(local - along[..., None] * self.axis, axis=-1)
+        return np.minimum(self.radius - radial, self.half_height - np.abs(along))
+
+
+@dataclass(frozen=True)
+class _Sphere:
+    center: np.ndarray  # (3,)
+    radius: float
+
+    def depth(self, points: np.ndarray) -> np.ndarray:
+        return self.radius - np.linalg.norm(points - self.center, axis=-1)
+
+
+_Convex = _Box | _Cylinder | _Sphere
+
+
+def _convex_parts(shape: Shape) -> list[_Convex]:
+    """The convex primitives of a scenario shape (mesh parts have none)."""
+    kind = shape.kind
+    if kind == "box":
+        rotation = np.eye(3) if shape.box.rotation is None else np.asarray(shape.box.rotation)
+        half = np.asarray(shape.box.size, float) / 2
+        return [_Box(np.asarray(shape.box.center, float), rotation, half)]
+    if kind == "cylinder":
+        spec = shape.cylinder
+        axis = np.asarray(spec.axis, float) / np.linalg.norm(spec.axis)
+        return [_Cylinder(np.asarray(spec.center, float), axis, spec.radius, spec.height / 2)]
+    if kind == "sphere":
+        return [_Sphere(np.asarray(shape.sphere.center, float), shape.sphere.radius)]
+    if kind == "union":
+        return [part for item in shape.union for part in _convex_parts(item)]
+    return []
+
+
+class ImplantDepthBound:
+    """A cheap lower bound on how deep convex pieces lie inside the implant.
+
+    The depth inside a convex primitive is concave, so its least value over a convex piece is
+    at a vertex; a piece at depth ``d`` inside one primitive of the implant's union is at least
+    ``d`` from the union's (and the extended implant's) boundary. The bound is that depth
+    over the best primitive, less the tessellation tolerance of the implant mesh; it is only
+    meaningful when positive. Mesh parts of the implant contribute nothing (coal decides).
+    """
+
+    def __init__(self, implant: Shape) -> None:
+        """Build from the scenario's implant shape."""
+        self.parts = tuple(_convex_parts(implant))
+
+    def lower_bound(self, vertices: np.ndarray) -> np.ndarray:
+        """(P,) lower bound (mm) on the wall distance of pieces (P, 8, 3), when positive."""
+        best = np.full(len(vertices), -np.inf)
+        for part in self.parts:
+            best = np.maximum(best, part.depth(vertices).min(axis=1))
+        return best - _TESSELLATION_SLACK
+
+
+# ----------------------------------------------------------------------------- broad phase
+
+
+def _piece_axes(vertices: np.ndarray) -> np.ndarray:
+    """(P, 3, 3) unit axes (rows: along, normal, binormal) of pieces (P, 8, 3), approximate.
+
+    Corner order of each rectangle is ``(+b,+n), (-b,+n), (-b,-n), (+b,-n)``. Any unit axes give
+    valid separating-axis bounds; these make them tight for thin pieces.
+    """
+    binormal = vertices[:, 0] - vertices[:, 1]
+    normal = vertices[:, 0] - vertices[:, 3]
+    along = vertices[:, 4:].mean(axis=1) - vertices[:, :4].mean(axis=1)
+    along = np.where(
+        np.linalg.norm(along, axis=1, keepdims=True) > 1e-9, along, np.cross(normal, binormal)
+    )
+    axes = np.stack([along, normal, binormal], axis=1)
+    return axes / np.linalg.norm(axes, axis=2, keepdims=True)
+
+
+def _separation(a: np.ndarray, b: np.ndarray, axes: np.ndarray) -> np.ndarray:
+    """Lower bound (k,) on the distance of hulls a, b (k, 8, 3) from gaps along axes (k, A, 3)."""
+    pa = np.einsum("kvj,kaj->kav", a, axes)
+    pb = np.einsum("kvj,kaj->kav", b, axes)
+    gap = np.maximum(pb.min(axis=2) - pa.max(axis=2), pa.min(axis=2) - pb.max(axis=2))
+    return gap.max(axis=1)
+
+
+def _aabb_gap(amin: np.ndarray, amax: np.ndarray, bmin: np.ndarray, bmax: np.ndarray) -> np.ndarray:
+    """Lower bound (n,) on the distance between the contents of AABBs (n, 3) and (3,)."""
+    return np.maximum(amin - bmax, bmin - amax).max(axis=-1)
+
+
+# ----------------------------------------------------------------------------- fixed pieces
+
+
+class FixedPieces:
+    """Pieces that never move: dwell boxes and the swept pieces of solved ribbons.
+
+    Attributes:
+        pieces: the coal pieces (vertices (F, 8, 3) in mm, centres, radii, k-d tree).
+        errors: (F,) hull error (mm) of each piece (0 for dwell boxes).
+        owner: (F,) index of the ribbon each piece belongs to.
+        axes: (F, 3, 3) unit axes of each piece (for separating-axis bounds).
+    """
+
+    def __init__(self) -> None:
+        """An empty set."""
+        self.pieces = ConvexPieces(np.zeros((0, 8, 3)))
+        self.errors = np.zeros(0)
+        self.owner = np.zeros(0, dtype=int)
+        self.axes = np.zeros((0, 3, 3))
+
+    def __len__(self) -> int:
+        return len(self.pieces)
+
+    def add(self, vertices: np.ndarray, errors: np.ndarray, owner: int) -> None:
+        """Add pieces (n, 8, 3) in mm with hull errors (n,) (mm), all belonging to ``owner``."""
+        vertices = np.asarray(vertices, float).reshape(-1, 8, 3)
+        self.pieces = ConvexPieces.concatenate([self.pieces, ConvexPieces(vertices)])
+        self.errors = np.concatenate([self.errors, np.broadcast_to(errors, len(vertices))])
+        self.owner = np.concatenate([self.owner, np.full(len(vertices), owner)])
+        self.axes = np.concatenate([self.axes, _piece_axes(vertices)])
+
+    def candidates(
+        self, vertices: np.ndarray, need: np.ndarray, owner: int
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Pairs (new i, fixed j) that may be closer than ``need[i] + errors[j]``.
+
+        Args:
+            vertices: (m, 8, 3) new pieces, mm.
+            need: (m,) their required distance before the fixed pieces' errors, mm.
+            owner: the new pieces' ribbon; its own fixed pieces (its dwell box) are skipped.
+
+        Returns:
+            (k,) indices into the new and the fixed pieces, sorted by new piece.
+        """
+        empty = np.zeros(0, dtype=int)
+        if len(self) == 0:
+            return empty, empty
+        centers = vertices.mean(axis=1)
+        radii = np.linalg.norm(vertices - centers[:, None], axis=2).max(axis=1)
+        reach = need.max() + radii.max() + self.pieces.radii.max() + self.errors.max()
+        hits = self.pieces.kdtree.query_ball_point(centers, reach)
+        i = np.repeat(np.arange(len(vertices)), [len(h) for h in hits])
+        j = np.fromiter((x for h in hits for x in h), dtype=int, count=len(i))
+        keep = self.owner[j] != owner
+        i, j = i[keep], j[keep]
+        required = need[i] + self.errors[j]
+        gap = np.linalg.norm(centers[i] - self.pieces.centers[j], axis=1)
+        keep = gap - radii[i] - self.pieces.radii[j] < required
+        i, j, required = i[keep], j[keep], required[keep]
+        if len(i):
+            direction = centers[i] - self.pieces.centers[j]
+            direction /= np.maximum(np.linalg.norm(direction, axis=1, keepdims=True), 1e-12)
+            axes = np.concatenate(
+                [_piece_axes(vertices)[i], self.axes[j], direction[:, None]], axis=1
+            )
+            keep = _separation(vertices[i], self.pieces.vertices[j], axes) < required
+            i, j = i[keep], j[keep]
+        return i, j
+
+
+# ----------------------------------------------------------------------------- the checker
+
+
+class PieceChecker:
+    """Clearance checks of new ribbon pieces against everything fixed in a problem.
+
+    Attributes:
+        problem: the problem.
+        fixed: dwell boxes and solved ribbons' pieces.
+        coal_calls: number of coal narrow-phase distance calls so far.
+    """
+
+    def __init__(self, problem: Problem, wall: Solid | None = None) -> None:
+        """Build the broad phases of ``problem`` (``wall``: ``mesh_solid`` of its extended
+        implant, built here if not given)."""
+        self.problem = problem
+        self.depth = ImplantDepthBound(problem.scenario.implant)
+        self.wall = mesh_solid(problem.extended_implant) if wall is None else wall
+        self.obstacles: tuple[Solid, ...] = tuple(
+            solid for shape in problem.obstacles for solid in shape.solids
+        )
+        self.fixed = FixedPieces()
+        self.coal_calls = 0
+        self._request = coal.DistanceRequest()
+        self._request.enable_signed_distance = True
+        self._result = coal.DistanceResult()
+
+    def _distance(self, geometry: coal.CollisionGeometry, transform: coal.Transform3s,
+                  convex: coal.Convex) -> float:  # fmt: skip
+        self.coal_calls += 1
+        self._result.clear()
+        return coal.distance(geometry, transform, convex, _IDENTITY, self._request, self._result)
+
+    def free(
+        self,
+        vertices: np.ndarray,
+        errors: np.ndarray,
+        owner: int,
+        clearance: float | None = None,
+    ) -> bool:
+        """Whether a chain of new pieces keeps its clearance from everything fixed.
+
+        The chain must start at a cross-section already known to be inside the implant and
+        clear (see the module docstring).
+
+        Args:
+            vertices: (m, 8, 3) the pieces in chain order, mm.
+            errors: (m,) their hull errors, mm.
+            owner: the index of the ribbon they belong to (its own dwell box is skipped).
+            clearance: the distance to keep before hull errors (mm); by default the
+                problem's clearance plus :data:`SAFETY_MARGIN`.
+        """
+        base = self.problem.clearance + SAFETY_MARGIN if clearance is None else clearance
+        need = base + np.asarray(errors, float)
+        pieces: list[ConvexPieces] = []
+
+        def convexes() -> Sequence[coal.Convex]:
+            if not pieces:
+                pieces.append(ConvexPieces(vertices))
+            return pieces[0].convexes
+
+        return (
+            self._obstacles_free(vertices, need, convexes)
+            and self._fixed_free(vertices, need, owner, convexes)
+            and self._wall_free(vertices, need, convexes)
+        )
+
+    def _obstacles_free(self, vertices, need, convexes) -> bool:
+        if not self.obstacles:
+            return True
+        amin, amax = vertices.min(axis=1), vertices.max(axis=1)
+        for solid in self.obstacles:
+            for i in np.flatnonzero(_aabb_gap(amin, amax, solid.aabb_min, solid.aabb_max) < need):
+                if self._distance(solid.geometry, solid.transform, convexes()[i]) < need[i]:
+                    return False
+        return True
+
+    def _fixed_free(self, vertices, need, owner, convexes) -> bool:
+        new, old = self.fixed.candidates(vertices, need, owner)
+        others = self.fixed.pieces.convexes
+        for i, j in zip(new.tolist(), old.tolist(), strict=True):
+            gap = self._distance(others[j], _IDENTITY, convexes()[i])
+            if gap < need[i] + self.fixed.errors[j]:
+                return False
+        return True
+
+    def _wall_free(self, vertices, need, convexes) -> bool:
+        bound = self.depth.lower_bound(vertices)
+        wall = self.wall
+        for i in np.flatnonzero(bound < need):
+            if self._distance(wall.geometry, wall.transform, convexes()[i]) < need[i]:
+                return False
+        return True
+
+    def start_problem(self, vertices: np.ndarray, owner: int) -> str | None:
+        """Why a dwell box (8, 3) in mm cannot start a ribbon, or None when it can.
+
+        It must lie inside the extended implant and keep ``clearance - DISTANCE_TOLERANCE``
+        (what the verifier accepts) from the wall, obstacles and other ribbons.
+        """
+        box = np.asarray(vertices, float)[None]
+        center = box.mean(axis=1)
+        if not self.problem.extended_implant.contains(center)[0]:
+            return "the dwell segment lies outside the implant"
+        for shape in self.problem.obstacles:
+            if any(solid.is_mesh for solid in shape.solids) and shape.mesh.contains(center)[0]:
+                return f"the dwell segment lies inside {shape.label}"
+        if not self.free(box, np.zeros(1), owner, self.problem.clearance - DISTANCE_TOLERANCE):
+            return (
+                "the dwell segment or start cross-section is closer than the clearance "
+                f"{self.problem.clearance} mm to the implant wall, an obstacle or another ribbon"
+            )
+        return None
