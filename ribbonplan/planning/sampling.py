@@ -1,9 +1,12 @@
-"""Random draws of the RRT: target points and step controls, batched.
+"""Random draws and steering of the RRT: target points and step controls, batched.
 
 Target points come from the free implant volume (inside the implant, outside every obstacle
 and, approximately, outside the ribbons planned so far), drawn many at a time and consumed one
 by one; a fraction ``goal_bias`` of them come from the entry region instead, on or just beyond
-its plane. Lengths are millimetres, angles radians.
+its plane. Step controls are drawn ``K`` at a time within every bound; the RRT keeps the one
+that ends closest to an aim point (:func:`arc_point`). Every draw comes from one numpy
+Generator per stream, in batches, so a seed fixes everything. Lengths are millimetres, angles
+radians.
 """
 
 from __future__ import annotations
@@ -17,18 +20,50 @@ from ribbonplan.geometry.entry import EntryRegion
 from ribbonplan.io.schema import Limits
 from ribbonplan.problem import Problem
 
-__all__ = ["Footprints", "TargetSampler", "entry_points", "sample_controls"]
+__all__ = [
+    "ControlSampler",
+    "Footprints",
+    "TargetSampler",
+    "Uniforms",
+    "arc_point",
+    "entry_points",
+    "sample_controls",
+    "twist_towards",
+]
 
-#: Candidate points drawn per batch (before rejection).
+# Tuning constants of the draws (measured on the built-in scenarios, see benchmarks/rrt.py).
+
+#: Candidate target points drawn per batch (before rejection).
 BATCH = 1024
-#: Probability that a sampled turn or twist is zero.
-ZERO_PROBABILITY = 0.25
-#: Probability that a sampled twist repeats that of the step into the node.
-REPEAT_PROBABILITY = 0.8
-#: Probability that a sampled twist turns the normal towards the target.
-STEER_PROBABILITY = 0.5
-#: Batches drawn in a row without a single free point before giving up on free samples.
+#: Batches drawn in a row without a single free point before free targets are given up.
 MAX_EMPTY_BATCHES = 20
+#: Probability that a sampled turn or twist is exactly zero. Uniform draws alone spend about
+#: half the bound on every step and exhaust the total curvature long before the entry.
+ZERO_PROBABILITY = 0.25
+#: Probability that a sampled twist is the one turning the normal towards the target.
+STEER_PROBABILITY = 0.5
+#: The twist towards the target keeps the sign of the node's last twist when that way round is
+#: at most this much (rad) longer than a quarter turn (so that twisting does not dither).
+TWIST_HYSTERESIS = 1.0
+
+
+class Uniforms:
+    """Uniform draws in [0, 1) from a generator, drawn :data:`BATCH` rows at a time."""
+
+    def __init__(self, rng: np.random.Generator, width: int) -> None:
+        """Rows of ``width`` draws from ``rng``."""
+        self.rng = rng
+        self.width = width
+        self._buffer = np.zeros((0, width))
+        self._used = 0
+
+    def take(self, count: int) -> np.ndarray:
+        """The next ``count`` rows, shape (count, width)."""
+        if self._used + count > len(self._buffer):
+            self._buffer = self.rng.uniform(size=(max(BATCH, count), self.width))
+            self._used = 0
+        self._used += count
+        return self._buffer[self._used - count : self._used]
 
 
 def sample_controls(
@@ -38,48 +73,126 @@ def sample_controls(
     limits: Limits,
     curvature_left: float,
     torsion_left: float,
-    twist_towards: float | None = None,
-    previous_twist: float | None = None,
+    twist_to_target: float | None = None,
 ) -> np.ndarray:
-    """Random steps of length ``step_length`` within every bound.
+    """``count`` random steps ``(s, k, w)`` (mm, rad, rad) within every bound, shape (K, 3).
 
-    The turn ``k`` and twist ``w`` lie in ``|k| <= min(max_curvature * s, curvature_left)``
-    and ``|w| <= min(max_torsion * s, torsion_left)``, so a step never exceeds the totals left
-    at its node. Each is zero with probability :data:`ZERO_PROBABILITY` (uniform draws alone
-    would spend about half the bound on every step and exhaust the totals long before the
-    entry); the twist is ``twist_towards`` (clipped to its bound) with probability
-    :data:`STEER_PROBABILITY` when given; otherwise each is uniform within its bound.
+    ``s = step_length``; ``|k| <= min(max_curvature * s, curvature_left)`` and
+    ``|w| <= min(max_torsion * s, torsion_left)``, so a step never exceeds the totals left at
+    its node. Each of ``k`` and ``w`` is zero with probability :data:`ZERO_PROBABILITY`; ``w``
+    is ``twist_to_target`` (clipped to its bound) with probability :data:`STEER_PROBABILITY`
+    when given; otherwise each is uniform within its bound.
 
     Args:
         rng: the generator to draw from.
         count: number of steps K.
         step_length: ``s`` (mm), in (0, max_step].
         limits: the scenario's bounds.
-        curvature_left: total curvature (rad) still allowed, >= 0.
-        torsion_left: total torsion (rad) still allowed, >= 0.
-        twist_towards: the twist (rad) that would turn the node's normal towards the target,
-            or None.
-
-    Returns:
-        (K, 3) steps ``(s, k, w)``: mm, rad, rad.
+        curvature_left: total curvature (rad) the node has left.
+        torsion_left: total torsion (rad) the node has left.
+        twist_to_target: the twist (rad) turning the node's normal towards the target.
     """
+    draws = rng.uniform(size=(count, 4))
+    return _controls(draws, step_length, limits, curvature_left, torsion_left, twist_to_target)
+
+
+def _controls(
+    draws: np.ndarray,
+    step_length: float,
+    limits: Limits,
+    curvature_left: float,
+    torsion_left: float,
+    twist_to_target: float | None,
+) -> np.ndarray:
+    """The steps of :func:`sample_controls` from uniform draws (K, 4) in [0, 1)."""
     bound = np.array(
         [
             min(limits.max_curvature * step_length, max(curvature_left, 0.0)),
             min(limits.max_torsion * step_length, max(torsion_left, 0.0)),
         ]
     )
-    values = bound * rng.uniform(-1.0, 1.0, size=(count, 2))
-    choice = rng.uniform(size=(count, 2))
-    if twist_towards is not None:
-        steer = float(np.clip(twist_towards, -bound[1], bound[1]))
-        values[:, 1] = np.where(choice[:, 1] >= 1.0 - STEER_PROBABILITY, steer, values[:, 1])
-    values = np.where(choice < ZERO_PROBABILITY, 0.0, values)
-    if previous_twist is not None:
-        fresh = bound[1] * rng.integers(-1, 2, size=count)
-        repeat = np.clip(previous_twist, -bound[1], bound[1])
-        values[:, 1] = np.where(rng.uniform(size=count) < REPEAT_PROBABILITY, repeat, fresh)
-    return np.column_stack([np.full(count, step_length), values])
+    values = bound * (2.0 * draws[:, :2] - 1.0)
+    if twist_to_target is not None:
+        steer = min(max(twist_to_target, -bound[1]), bound[1])
+        values[draws[:, 3] >= 1.0 - STEER_PROBABILITY, 1] = steer
+    values[draws[:, 2:] < ZERO_PROBABILITY] = 0.0
+    return np.column_stack([np.full(len(draws), step_length), values])
+
+
+class ControlSampler:
+    """:func:`sample_controls` drawing from a buffer of uniforms refilled in batches."""
+
+    def __init__(self, rng: np.random.Generator, limits: Limits, step_length: float) -> None:
+        """Draw from ``rng`` steps of length ``step_length`` (mm) within ``limits``."""
+        self.draws = Uniforms(rng, 4)
+        self.limits = limits
+        self.step_length = step_length
+
+    def sample(
+        self,
+        count: int,
+        curvature_left: float,
+        torsion_left: float,
+        twist_to_target: float | None = None,
+    ) -> np.ndarray:
+        """``count`` steps (K, 3) as :func:`sample_controls` (mm, rad, rad)."""
+        return _controls(
+            self.draws.take(count), self.step_length, self.limits, curvature_left,
+            torsion_left, twist_to_target,
+        )  # fmt: skip
+
+
+def twist_towards(pose: np.ndarray, point: np.ndarray, previous: float = 0.0) -> float | None:
+    """The twist (rad) about the tangent of ``pose`` (4, 4) that points its normal (or the
+    opposite) at ``point`` (3,) across the tangent; None if the point is on the tangent line.
+
+    The shorter way round, in [-pi/2, pi/2], unless the other way keeps the sign of the
+    ``previous`` twist (rad) and is at most :data:`TWIST_HYSTERESIS` longer than a quarter turn.
+    """
+    d = point - pose[:3, 3]
+    across_n, across_b = float(d @ pose[:3, 1]), float(d @ pose[:3, 2])
+    if across_n == 0.0 and across_b == 0.0:
+        return None
+    angle = math.atan2(across_b, across_n)
+    if abs(angle) > math.pi / 2:
+        angle -= math.copysign(math.pi, angle)
+    other = angle - math.copysign(math.pi, angle)
+    if previous * other > 0 and abs(other) <= math.pi / 2 + TWIST_HYSTERESIS:
+        return other
+    return angle
+
+
+def arc_point(
+    pose: np.ndarray, point: np.ndarray, length: float, max_curvature: float
+) -> np.ndarray | None:
+    """Where the reachability arc from ``pose`` to ``point`` is after ``length`` mm.
+
+    The arc leaves ``pose`` (4, 4) along its tangent and passes through ``point`` (3,) (see
+    :func:`ribbonplan.planning.rrt.reachability_distance`). Aiming one step along it, rather
+    than at the point, turns no sharper than the arc needs.
+
+    Returns:
+        (3,) the point on the arc, mm; ``point`` itself when it is nearer than ``length``
+        along the arc; None when the arc is sharper than ``max_curvature`` (1/mm) or the point
+        lies straight behind.
+    """
+    p, t = pose[:3, 3], pose[:3, 0]
+    d = point - p
+    along = float(d @ t)
+    across = d - along * t
+    side = float(np.linalg.norm(across))
+    squared = float(d @ d)
+    if side <= 1e-12 * math.sqrt(squared):
+        if along < 0:
+            return None
+        return point if along <= length else p + length * t
+    curvature = 2.0 * side / squared
+    if curvature > max_curvature:
+        return None
+    if squared * math.atan2(side, along) / side <= length:
+        return point
+    turn = length * curvature
+    return p + (math.sin(turn) * t + (1.0 - math.cos(turn)) * across / side) / curvature
 
 
 def entry_points(
@@ -95,18 +208,16 @@ def entry_points(
     else:
         half = np.maximum(entry.half_size - inset, 0.0)
         a, b = (2.0 * u[:, 0] - 1.0) * half[0], (2.0 * u[:, 1] - 1.0) * half[1]
-    height = depth * u[:, 2]
-    return (
-        entry.center + np.outer(a, entry.u) + np.outer(b, entry.v) + np.outer(height, entry.normal)
-    )
+    offset = np.outer(a, entry.u) + np.outer(b, entry.v) + np.outer(depth * u[:, 2], entry.normal)
+    return entry.center + offset
 
 
 class Footprints:
     """An approximate occupancy test for planned ribbons: boxes around their cross-sections.
 
     A point is occupied when, in the frame of the nearest cross-section centre, it lies within
-    half a sample spacing along the tangent and within ``width / 2 + margin`` and
-    ``thickness / 2 + margin`` along the binormal and normal. Only used to steer sampling.
+    the spacing to the next cross-section along the tangent, and within ``thickness / 2 +
+    margin`` and ``width / 2 + margin`` along the normal and binormal. Only steers sampling.
     """
 
     def __init__(self) -> None:
@@ -116,11 +227,10 @@ class Footprints:
         self._tree: cKDTree | None = None
 
     def add(self, poses: np.ndarray, width: float, thickness: float, margin: float) -> None:
-        """Add a ribbon's cross-section poses (n, 4, 4) (about one per mm or finer), in mm."""
+        """Add a ribbon's cross-section poses (n, 4, 4), a few mm apart or closer, in mm."""
         poses = np.asarray(poses, float)
-        spacing = np.linalg.norm(np.diff(poses[:, :3, 3], axis=0), axis=1)
-        along = np.maximum(np.concatenate([spacing, spacing[-1:]]) if len(spacing) else [0.0],
-                           1e-6)  # fmt: skip
+        gaps = np.linalg.norm(np.diff(poses[:, :3, 3], axis=0), axis=1)
+        along = np.append(gaps, gaps[-1] if len(gaps) else 0.0)
         half = np.column_stack(
             [
                 along,
@@ -134,7 +244,7 @@ class Footprints:
 
     def occupied(self, points: np.ndarray) -> np.ndarray:
         """(n,) whether points (n, 3) in mm lie in a footprint."""
-        if self._tree is None:
+        if self._tree is None or len(points) == 0:
             return np.zeros(len(points), dtype=bool)
         _, nearest = self._tree.query(points)
         pose = self.poses[nearest]
@@ -151,6 +261,7 @@ class TargetSampler:
         rng: np.random.Generator,
         goal_bias: float,
         depth: float,
+        inset: float,
         footprints: Footprints,
     ) -> None:
         """Set up the sampler.
@@ -160,45 +271,57 @@ class TargetSampler:
             rng: the generator of every draw.
             goal_bias: the fraction of targets drawn from the entry region, in [0, 1].
             depth: how far beyond the entry plane entry targets may lie (mm).
+            inset: entry targets keep this far (mm) inside the region's edge.
             footprints: the ribbons already planned, avoided approximately.
         """
         self.problem = problem
         self.rng = rng
         self.goal_bias = goal_bias
         self.depth = depth
+        self.inset = inset
         self.footprints = footprints
-        self.inset = problem.clearance + min(r.thickness for r in problem.ribbons) / 2
-        self._pool = np.zeros((0, 3))
-        self._used = 0
+        self._free = np.zeros((0, 3))
+        self._entry = np.zeros((0, 3))
+        self._coins = np.zeros(0)
+        self._used = [0, 0, 0]  # free, entry, coins
         self._free_exhausted = False
 
     def next(self) -> tuple[np.ndarray, bool]:
         """One target point (3,) in mm, and whether it was drawn from the entry region."""
-        if self._free_exhausted or self.rng.uniform() < self.goal_bias:
-            return entry_points(self.rng, self.problem.entry, 1, self.inset, self.depth)[0], True
-        if self._used == len(self._pool):
+        if self._used[2] == len(self._coins):
+            self._coins, self._used[2] = self.rng.uniform(size=BATCH), 0
+        self._used[2] += 1
+        if self._free_exhausted or self._coins[self._used[2] - 1] < self.goal_bias:
+            if self._used[1] == len(self._entry):
+                entry = self.problem.entry
+                self._entry = entry_points(self.rng, entry, BATCH, self.inset, self.depth)
+                self._used[1] = 0
+            self._used[1] += 1
+            return self._entry[self._used[1] - 1], True
+        if self._used[0] == len(self._free):
             self._refill()
             if self._free_exhausted:
                 return self.next()
-        self._used += 1
-        return self._pool[self._used - 1], False
+        self._used[0] += 1
+        return self._free[self._used[0] - 1], False
 
     def _refill(self) -> None:
-        mesh = self.problem.implant.mesh
+        low, high = self.problem.implant.mesh.bounds
         for _ in range(MAX_EMPTY_BATCHES):
-            points = self.rng.uniform(mesh.bounds[0], mesh.bounds[1], size=(BATCH, 3))
-            points = points[self._free(points)]
+            points = self.rng.uniform(low, high, size=(BATCH, 3))
+            points = points[self.free(points)]
             if len(points):
-                self._pool, self._used = points, 0
+                self._free, self._used[0] = points, 0
                 return
         self._free_exhausted = True
 
-    def _free(self, points: np.ndarray) -> np.ndarray:
-        """(n,) whether points (n, 3) lie in the free implant volume."""
+    def free(self, points: np.ndarray) -> np.ndarray:
+        """(n,) whether points (n, 3) in mm lie in the free implant volume (approximately
+        outside the planned ribbons)."""
         keep = self.problem.implant.mesh.contains(points)
         for shape in self.problem.obstacles:
-            box = shape.mesh.bounds
-            near = keep & np.all((points >= box[0]) & (points <= box[1]), axis=1)
+            low, high = shape.mesh.bounds
+            near = keep & np.all((points >= low) & (points <= high), axis=1)
             if near.any():
                 keep[near] = ~shape.mesh.contains(points[near])
         near = np.flatnonzero(keep)

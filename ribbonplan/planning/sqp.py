@@ -1042,7 +1042,7 @@ def result_plan(problem: Problem, result: SQPResult, delta: float = 1.0) -> Plan
     for spec, ribbon in zip(problem.ribbons, result.ribbons, strict=True):
         extra: dict = {}
         if rrt is not None:
-            extra["rrt"] = {k: v for k, v in rrt.ribbon(spec.name).stats().items() if k != "time"}
+            extra["rrt"] = rrt.ribbon(spec.name).stats()
         shape = (spec.channels, spec.width, spec.thickness, spec.dwell_length)
         if ribbon.status != SOLVED:
             empty = (np.zeros((0, 4, 4)), np.zeros((0, 3)))

@@ -39,10 +39,12 @@ __all__ = [
     "FixedPieces",
     "ImplantDepthBound",
     "PieceChecker",
+    "PieceSet",
     "edge_subdivision",
     "edge_vertices",
     "entry_fraction",
     "entry_ok",
+    "hull_error",
     "path_pieces",
 ]
 
@@ -72,10 +74,8 @@ def corner_radius(width: float, thickness: float) -> float:
     return math.hypot(width / 2, thickness / 2)
 
 
-def edge_subdivision(
-    steps: np.ndarray, radius: float, max_error: float = MAX_HULL_ERROR
-) -> tuple[np.ndarray, np.ndarray]:
-    """Sub-piece counts and hull errors of edges.
+def hull_error(steps: np.ndarray, counts: np.ndarray | int, radius: float) -> np.ndarray:
+    """Bound (mm) on how far the swept volume of edges leaves the hulls of their sub-pieces.
 
     A corner at distance ``r <= radius`` from the centre line moves along
     ``x(u) = p(u) + R(u) c`` with ``|x''| <= kappa + (kappa^2 + tau^2) r`` per mm of arc; the
@@ -85,22 +85,43 @@ def edge_subdivision(
 
     Args:
         steps: ``(s, k, w)``, shape (E, 3): mm, rad, rad.
+        counts: (E,) or scalar: sub-pieces per edge.
+        radius: the cross-section's corner radius (mm), :func:`corner_radius`.
+
+    Returns:
+        (E,) the bound for each edge's sub-pieces, mm.
+    """
+    steps = np.atleast_2d(np.asarray(steps, dtype=float))
+    s, k, w = steps[:, 0], steps[:, 1], steps[:, 2]
+    return (np.abs(k) * s + (k * k + w * w) * radius) / (8.0 * np.square(counts))
+
+
+def edge_subdivision(
+    steps: np.ndarray, radius: float, max_error: float = MAX_HULL_ERROR
+) -> tuple[np.ndarray, np.ndarray]:
+    """Sub-piece counts and hull errors (:func:`hull_error`) of edges.
+
+    Args:
+        steps: ``(s, k, w)``, shape (E, 3): mm, rad, rad.
         radius: the cross-section's corner radius (mm), :func:`corner_radius`.
         max_error: the largest hull error (mm) allowed per sub-piece.
 
     Returns:
-        ``counts`` (E,) sub-pieces per edge (>= 1) and ``errors`` (E,) the hull error bound
-        (mm) of each of its sub-pieces.
+        ``counts`` (E,) the fewest equal sub-pieces per edge (>= 1) whose hull error is at
+        most ``max_error``, and ``errors`` (E,) that error (mm).
     """
-    steps = np.atleast_2d(np.asarray(steps, dtype=float))
-    s, k, w = steps[:, 0], steps[:, 1], steps[:, 2]
-    spread = np.abs(k) * s + (k * k + w * w) * radius  # 8 m^2 * error
-    counts = np.maximum(1, np.ceil(np.sqrt(spread / (8.0 * max_error)) - 1e-12)).astype(int)
-    return counts, spread / (8.0 * counts * counts)
+    single = hull_error(steps, 1, radius)
+    counts = np.maximum(1, np.ceil(np.sqrt(single / max_error) - 1e-12)).astype(int)
+    return counts, single / np.square(counts)
 
 
 def edge_vertices(
-    pose: np.ndarray, step: np.ndarray, count: int, width: float, thickness: float
+    pose: np.ndarray,
+    step: np.ndarray,
+    count: int,
+    width: float,
+    thickness: float,
+    end: np.ndarray | None = None,
 ) -> np.ndarray:
     """Vertices (count, 8, 3) of the sub-pieces of one edge (mm).
 
@@ -109,9 +130,17 @@ def edge_vertices(
         step: (3,) the edge's ``(s, k, w)``: mm, rad, rad.
         count: number of equal sub-pieces.
         width, thickness: the cross-section (mm).
+        end: (4, 4) the pose at the end of the edge if already known (``propagate(pose,
+            step)``), else computed.
     """
-    fractions = np.linspace(0.0, 1.0, count + 1)
-    poses = propagate(pose, fractions[:, None] * np.asarray(step, float))
+    step = np.asarray(step, float)
+    if end is None:
+        end = propagate(pose, step)
+    if count == 1:
+        poses = np.stack([pose, end])
+    else:
+        inner = np.arange(1, count)[:, None] / count * step
+        poses = np.concatenate([pose[None], propagate(pose, inner), end[None]])
     return piece_vertices(poses, width, thickness)
 
 
@@ -130,8 +159,8 @@ def path_pieces(
     """
     counts, errors = edge_subdivision(steps, corner_radius(width, thickness))
     parts = [
-        edge_vertices(pose, step, count, width, thickness)
-        for pose, step, count in zip(poses[:-1], steps, counts, strict=True)
+        edge_vertices(pose, step, count, width, thickness, end)
+        for pose, step, count, end in zip(poses[:-1], steps, counts, poses[1:], strict=True)
     ]
     vertices = np.concatenate(parts) if parts else np.zeros((0, 8, 3))
     return vertices, np.repeat(errors, counts)
@@ -299,22 +328,69 @@ def _separation(a: np.ndarray, b: np.ndarray, axes: np.ndarray) -> np.ndarray:
     return gap.max(axis=1)
 
 
-def _aabb_gap(amin: np.ndarray, amax: np.ndarray, bmin: np.ndarray, bmax: np.ndarray) -> np.ndarray:
-    """Lower bound (n,) on the distance between the contents of AABBs (n, 3) and (3,)."""
-    return np.maximum(amin - bmax, bmin - amax).max(axis=-1)
-
-
 # ----------------------------------------------------------------------------- fixed pieces
+
+
+@dataclass(frozen=True)
+class PieceSet:
+    """Fixed pieces with what their broad phase needs (lengths in mm).
+
+    Attributes:
+        pieces: the coal pieces (vertices (F, 8, 3), centres, radii, k-d tree).
+        errors: (F,) hull error of each piece (0 for boxes).
+        axes: (F, 3, 3) unit axes of each piece (for separating-axis bounds).
+    """
+
+    pieces: ConvexPieces
+    errors: np.ndarray
+    axes: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.pieces)
+
+    def candidates(self, vertices: np.ndarray, need: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Pairs (new i, fixed j) that may be closer than ``need[i] + errors[j]``.
+
+        Bounding spheres around a k-d tree query first, then separating axes (both pieces'
+        axes and the line of their centres).
+
+        Args:
+            vertices: (m, 8, 3) new pieces, mm.
+            need: (m,) their required distance before the fixed pieces' errors, mm.
+
+        Returns:
+            (k,) indices into the new and the fixed pieces, sorted by new piece.
+        """
+        if len(self) == 0:
+            empty = np.zeros(0, dtype=int)
+            return empty, empty
+        pieces = self.pieces
+        centers = vertices.mean(axis=1)
+        radii = np.linalg.norm(vertices - centers[:, None], axis=2).max(axis=1)
+        reach = need.max() + radii.max() + pieces.radii.max() + self.errors.max()
+        hits = pieces.kdtree.query_ball_point(centers, reach)
+        i = np.repeat(np.arange(len(vertices)), [len(h) for h in hits])
+        j = np.fromiter((x for h in hits for x in h), dtype=int, count=len(i))
+        required = need[i] + self.errors[j]
+        offset = centers[i] - pieces.centers[j]
+        gap = np.linalg.norm(offset, axis=1)
+        keep = gap - radii[i] - pieces.radii[j] < required
+        i, j, required, offset, gap = i[keep], j[keep], required[keep], offset[keep], gap[keep]
+        if len(i):
+            direction = offset / np.maximum(gap, 1e-12)[:, None]
+            axes = np.concatenate([_piece_axes(vertices)[i], self.axes[j], direction[:, None]], 1)
+            keep = _separation(vertices[i], pieces.vertices[j], axes) < required
+            i, j = i[keep], j[keep]
+        return i, j
 
 
 class FixedPieces:
     """Pieces that never move: dwell boxes and the swept pieces of solved ribbons.
 
     Attributes:
-        pieces: the coal pieces (vertices (F, 8, 3) in mm, centres, radii, k-d tree).
+        pieces: every fixed piece (vertices (F, 8, 3) in mm).
         errors: (F,) hull error (mm) of each piece (0 for dwell boxes).
         owner: (F,) index of the ribbon each piece belongs to.
-        axes: (F, 3, 3) unit axes of each piece (for separating-axis bounds).
     """
 
     def __init__(self) -> None:
@@ -323,55 +399,28 @@ class FixedPieces:
         self.errors = np.zeros(0)
         self.owner = np.zeros(0, dtype=int)
         self.axes = np.zeros((0, 3, 3))
+        self._others: dict[int, PieceSet] = {}
 
     def __len__(self) -> int:
         return len(self.pieces)
 
-    def add(self, vertices: np.ndarray, errors: np.ndarray, owner: int) -> None:
+    def add(self, vertices: np.ndarray, errors: np.ndarray | float, owner: int) -> None:
         """Add pieces (n, 8, 3) in mm with hull errors (n,) (mm), all belonging to ``owner``."""
         vertices = np.asarray(vertices, float).reshape(-1, 8, 3)
         self.pieces = ConvexPieces.concatenate([self.pieces, ConvexPieces(vertices)])
         self.errors = np.concatenate([self.errors, np.broadcast_to(errors, len(vertices))])
         self.owner = np.concatenate([self.owner, np.full(len(vertices), owner)])
         self.axes = np.concatenate([self.axes, _piece_axes(vertices)])
+        self._others.clear()
 
-    def candidates(
-        self, vertices: np.ndarray, need: np.ndarray, owner: int
-    ) -> tuple[np.ndarray, np.ndarray]:
-        """Pairs (new i, fixed j) that may be closer than ``need[i] + errors[j]``.
-
-        Args:
-            vertices: (m, 8, 3) new pieces, mm.
-            need: (m,) their required distance before the fixed pieces' errors, mm.
-            owner: the new pieces' ribbon; its own fixed pieces (its dwell box) are skipped.
-
-        Returns:
-            (k,) indices into the new and the fixed pieces, sorted by new piece.
-        """
-        empty = np.zeros(0, dtype=int)
-        if len(self) == 0:
-            return empty, empty
-        centers = vertices.mean(axis=1)
-        radii = np.linalg.norm(vertices - centers[:, None], axis=2).max(axis=1)
-        reach = need.max() + radii.max() + self.pieces.radii.max() + self.errors.max()
-        hits = self.pieces.kdtree.query_ball_point(centers, reach)
-        i = np.repeat(np.arange(len(vertices)), [len(h) for h in hits])
-        j = np.fromiter((x for h in hits for x in h), dtype=int, count=len(i))
-        keep = self.owner[j] != owner
-        i, j = i[keep], j[keep]
-        required = need[i] + self.errors[j]
-        gap = np.linalg.norm(centers[i] - self.pieces.centers[j], axis=1)
-        keep = gap - radii[i] - self.pieces.radii[j] < required
-        i, j, required = i[keep], j[keep], required[keep]
-        if len(i):
-            direction = centers[i] - self.pieces.centers[j]
-            direction /= np.maximum(np.linalg.norm(direction, axis=1, keepdims=True), 1e-12)
-            axes = np.concatenate(
-                [_piece_axes(vertices)[i], self.axes[j], direction[:, None]], axis=1
+    def others(self, owner: int) -> PieceSet:
+        """The fixed pieces that do not belong to ribbon ``owner`` (cached until an add)."""
+        if owner not in self._others:
+            keep = self.owner != owner
+            self._others[owner] = PieceSet(
+                self.pieces.subset(keep), self.errors[keep], self.axes[keep]
             )
-            keep = _separation(vertices[i], self.pieces.vertices[j], axes) < required
-            i, j = i[keep], j[keep]
-        return i, j
+        return self._others[owner]
 
 
 # ----------------------------------------------------------------------------- the checker
@@ -395,6 +444,8 @@ class PieceChecker:
         self.obstacles: tuple[Solid, ...] = tuple(
             solid for shape in problem.obstacles for solid in shape.solids
         )
+        self._obstacle_min = np.array([solid.aabb_min for solid in self.obstacles]).reshape(-1, 3)
+        self._obstacle_max = np.array([solid.aabb_max for solid in self.obstacles]).reshape(-1, 3)
         self.fixed = FixedPieces()
         self.coal_calls = 0
         self._request = coal.DistanceRequest()
@@ -444,19 +495,22 @@ class PieceChecker:
     def _obstacles_free(self, vertices, need, convexes) -> bool:
         if not self.obstacles:
             return True
-        amin, amax = vertices.min(axis=1), vertices.max(axis=1)
-        for solid in self.obstacles:
-            for i in np.flatnonzero(_aabb_gap(amin, amax, solid.aabb_min, solid.aabb_max) < need):
-                if self._distance(solid.geometry, solid.transform, convexes()[i]) < need[i]:
-                    return False
+        gap = np.maximum(
+            vertices.min(axis=1)[:, None] - self._obstacle_max,
+            self._obstacle_min - vertices.max(axis=1)[:, None],
+        ).max(axis=2)  # (m, O) lower bounds from the AABBs
+        for i, o in np.argwhere(gap < need[:, None]).tolist():
+            solid = self.obstacles[o]
+            if self._distance(solid.geometry, solid.transform, convexes()[i]) < need[i]:
+                return False
         return True
 
     def _fixed_free(self, vertices, need, owner, convexes) -> bool:
-        new, old = self.fixed.candidates(vertices, need, owner)
-        others = self.fixed.pieces.convexes
+        others = self.fixed.others(owner)
+        new, old = others.candidates(vertices, need)
         for i, j in zip(new.tolist(), old.tolist(), strict=True):
-            gap = self._distance(others[j], _IDENTITY, convexes()[i])
-            if gap < need[i] + self.fixed.errors[j]:
+            gap = self._distance(others.pieces.convexes[j], _IDENTITY, convexes()[i])
+            if gap < need[i] + others.errors[j]:
                 return False
         return True
 
