@@ -18,13 +18,18 @@ $(VENV)/.installed-test: $(BIN)/python pyproject.toml
 	touch $(VENV)/.installed $@
 
 DEMO_PLAN := out/implant-fig8.plan.json
+DEMO_OUT := out/implant-fig8
 
 demo: $(VENV)/.installed
 	$(BIN)/ribbonplan inspect implant-fig8
 	$(BIN)/ribbonplan plan implant-fig8 --out $(DEMO_PLAN)
 	$(BIN)/ribbonplan verify implant-fig8 $(DEMO_PLAN)
 	$(BIN)/ribbonplan coverage implant-fig8 $(DEMO_PLAN)
-	@echo "demo outputs: plan $(DEMO_PLAN) (verified; see the tables above)"
+	$(BIN)/ribbonplan export implant-fig8 $(DEMO_PLAN) --out $(DEMO_OUT)
+	@echo "demo outputs (see README, Outputs):"
+	@echo "  plan (verified):  $(DEMO_PLAN)"
+	@echo "  STL to print:     $(DEMO_OUT)/implant_with_channels.stl"
+	@echo "  viewer page:      $(DEMO_OUT)/view.html"
 
 test: $(VENV)/.installed-test
 	$(BIN)/ruff check ribbonplan tests benchmarks

@@ -5,9 +5,10 @@ Exit codes (every command):
     1  bad input: the scenario or plan is missing or invalid (one line on stderr names the
        field and the problem)
     2  bad usage (unknown option, missing argument)
-    3  ``verify`` only: the plan breaks at least one rule
-    4  ``plan`` only: not every ribbon was solved (the plan is still written, with the failed
-       ribbons marked ``failed`` and their reasons)
+    3  ``verify`` and ``export``: the plan breaks at least one rule (``export`` writes nothing)
+    4  ``plan``: not every ribbon was solved (the plan is still written, with the failed
+       ribbons marked ``failed`` and their reasons); ``export``: the plan has unsolved
+       ribbons (the solved ones are exported)
 """
 
 from __future__ import annotations
@@ -20,6 +21,7 @@ import sys
 from collections.abc import Sequence
 from contextlib import contextmanager, nullcontext
 from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 from rich.console import Console
@@ -29,6 +31,8 @@ from rich.table import Table
 from ribbonplan import __version__
 from ribbonplan.errors import InputError, RibbonplanError
 from ribbonplan.evaluation.coverage import coverage
+from ribbonplan.export import DEFAULT_LUMEN, ExportReport, export_plan, write_atomically
+from ribbonplan.export.view import ribbon_views, write_html, write_png
 from ribbonplan.io.plan import read_plan, write_plan
 from ribbonplan.io.scenario import builtin_scenarios, load_scenario
 from ribbonplan.plan import FAILED, SOLVED, Plan
@@ -94,6 +98,37 @@ def build_parser() -> argparse.ArgumentParser:
     _scenario_arguments(plan)
     _plan_arguments(plan)
     plan.set_defaults(run=run_plan)
+
+    export = commands.add_parser(
+        "export",
+        parents=[common],
+        help="write STL solids, 3D Slicer markups, channels.csv and the viewer for a plan",
+    )
+    _scenario_arguments(export)
+    export.add_argument("plan", metavar="PLAN", help="plan file (ribbonplan/plan-1 JSON)")
+    export.add_argument("--out", required=True, metavar="DIR", help="folder to write into")
+    export.add_argument(
+        "--lumen",
+        type=float,
+        default=DEFAULT_LUMEN,
+        metavar="D",
+        help=f"lumen diameter in mm (default {DEFAULT_LUMEN:g}, for a 1.65-2 mm catheter)",
+    )
+    export.set_defaults(run=run_export)
+
+    view = commands.add_parser(
+        "view", parents=[common], help="write an interactive 3D page and/or a picture of a plan"
+    )
+    _scenario_arguments(view)
+    view.add_argument("plan", metavar="PLAN", help="plan file (ribbonplan/plan-1 JSON)")
+    view.add_argument(
+        "--html",
+        metavar="F",
+        help="self-contained interactive page to write (default: PLAN with .html "
+        "when neither --html nor --png is given)",
+    )
+    view.add_argument("--png", metavar="F", help="static picture to write")
+    view.set_defaults(run=run_view)
     return parser
 
 
@@ -419,6 +454,82 @@ def _curve_radii(eps_100: float) -> list[float]:
     """Radii of the coverage curve: every 2 mm up to full coverage."""
     top = eps_100 if math.isfinite(eps_100) else 50.0
     return [float(e) for e in np.arange(0.0, top + 2.0, 2.0)]
+
+
+def run_export(args: argparse.Namespace) -> int:
+    """``ribbonplan export SCENARIO PLAN --out DIR``: verify, then write every output."""
+    problem = load_scenario(args.scenario, channels=args.channels)
+    plan = read_plan(args.plan)
+    console = Console()
+    report = verify_plan(problem, plan)
+    if not report.valid:
+        print_report(report, console)
+        console.print("nothing exported: the plan breaks the rules above", markup=False)
+        return EXIT_INVALID_PLAN
+    exported = export_plan(problem, plan, args.out, lumen=args.lumen)
+    print_export_report(exported, console)
+    for name in exported.skipped:
+        log.warning("ribbon %s is not solved and was not exported", name)
+    return EXIT_NOT_SOLVED if exported.skipped else EXIT_OK
+
+
+def print_export_report(report: ExportReport, console: Console) -> None:
+    """The outputs, volumes and thinnest walls of an export, and its time."""
+    walls = report.walls
+    for what, name in (
+        ("implant to print", "implant_with_channels.stl"),
+        ("lumens", "channels.stl"),
+        ("ribbon solids", "ribbons.stl"),
+        ("3D Slicer markups", "slicer"),
+        ("channel table", "channels.csv"),
+        ("viewer", "view.html"),
+        ("picture", "view.png"),
+    ):
+        console.print(
+            f"{what + ':':19} {report.path(name)}", markup=False, highlight=False, soft_wrap=True
+        )
+    table = Table(title=f"Export to {report.out_dir}", show_header=False)
+    table.add_row("channels", f"{report.channels}, lumen diameter {report.lumen:g} mm")
+    table.add_row("implant volume", f"{report.implant_volume / 1000:.3f} cm^3")
+    table.add_row(
+        "lumen volume",
+        f"{report.lumen_volume / 1000:.3f} cm^3 ({report.removed_volume / 1000:.3f} cm^3 "
+        "inside the implant)",
+    )
+    table.add_row("printed volume", f"{report.printed_volume / 1000:.3f} cm^3")
+    table.add_row("watertight", "yes (every STL file read back)")
+    table.add_row(
+        "thinnest wall between lumens",
+        _wall(walls.between_lumens, walls.between_where),
+    )
+    table.add_row("thinnest wall to the outside", _wall(walls.to_outside, walls.outside_where))
+    table.add_row("export time", f"{report.seconds:.2f} s")
+    console.print(table)
+    for value, what in ((walls.between_lumens, "lumens"), (walls.to_outside, "the outside")):
+        if value <= 0:
+            log.warning("lumens break through the wall to %s (%.3f mm)", what, value)
+
+
+def _wall(value: float, where: str) -> str:
+    return "none" if math.isinf(value) else f"{value:.3f} mm ({where})"
+
+
+def run_view(args: argparse.Namespace) -> int:
+    """``ribbonplan view SCENARIO PLAN [--html F] [--png F]``: write the viewer outputs."""
+    problem = load_scenario(args.scenario, channels=args.channels)
+    plan = read_plan(args.plan)
+    html, png = args.html, args.png
+    if html is None and png is None:
+        html = str(Path(args.plan).with_suffix(".html"))
+    views = ribbon_views(problem, plan)
+    written = []
+    if html is not None:
+        written.append(write_atomically(Path(html), lambda p: write_html(problem, plan, p, views)))
+    if png is not None:
+        written.append(write_atomically(Path(png), lambda p: write_png(problem, plan, p, views)))
+    for path in written:
+        print(f"wrote {path}")
+    return EXIT_OK
 
 
 def report_to_dict(report: VerificationReport) -> dict:

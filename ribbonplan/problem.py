@@ -7,11 +7,13 @@ Lengths are millimetres, angles radians. Build one with
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 from pathlib import Path
 
 import numpy as np
 import trimesh
 
+from ribbonplan.geometry.collision import Solid, mesh_solid
 from ribbonplan.geometry.entry import EntryRegion
 from ribbonplan.geometry.shapes import ShapeGeometry
 from ribbonplan.io.schema import Limits, Scenario, Weights
@@ -79,6 +81,13 @@ class Problem:
     limits: Limits
     weights: Weights
     ribbons: tuple[RibbonSpec, ...]
+
+    @cached_property
+    def wall(self) -> Solid:
+        """The extended implant as a coal BVH solid, built once on first use (it takes about
+        0.1 s for the 13,000 triangles of implant-fig8) and shared by loader, planners and
+        verifier."""
+        return mesh_solid(self.extended_implant)
 
     @property
     def coverage_grid(self) -> float:

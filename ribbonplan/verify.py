@@ -329,7 +329,7 @@ def _check_implant(problem: Problem, sweeps: dict[str, _Sweep]) -> dict[str, flo
     if not sweeps:
         return {}
     boundary = problem.extended_implant
-    boundary_solid = mesh_solid(boundary)
+    boundary_solid = problem.wall
     least: dict[str, float] = {}
     for name, sweep in sweeps.items():
         inside = boundary.contains(sweep.tube.vertices)

@@ -1,16 +1,68 @@
-"""Coverage: dwell points, tumour points and covered fractions on hand-computable cases."""
+"""Coverage: dwell points, tumour points and covered fractions on hand-computable cases; the
+fast tumour grid against the brute-force grid test it replaced."""
 
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
+from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 import pytest
+import trimesh
 import yaml
 
-from ribbonplan.evaluation.coverage import coverage, dwell_points, tumour_points
+from ribbonplan.evaluation.coverage import (
+    _column_crossings,
+    _GridBox,
+    coverage,
+    dwell_points,
+    ray_contains,
+    tumour_points,
+)
+from ribbonplan.geometry.shapes import (
+    ShapeGeometry,
+    from_manifold,
+    shape_mesh,
+    to_manifold,
+)
 from ribbonplan.io.scenario import load_scenario, resolve_scenario_path
+from ribbonplan.io.schema import Coverage, Shape
+from ribbonplan.problem import Problem
 from tests.plans import plan_of, steps_to_entry
+
+
+def brute_force_tumour_points(
+    problem: Problem, contains: Callable[[trimesh.Trimesh, np.ndarray], np.ndarray] | None = None
+) -> np.ndarray:
+    """The former ``tumour_points``: ``mesh.contains`` on every grid point of each tumour's
+    bounding box, then ``np.unique`` (the reference the fast version must reproduce); another
+    ``contains(mesh, points)`` may replace ``mesh.contains``."""
+    spacing = problem.coverage_grid
+    found = []
+    for tumour in problem.tumors:
+        low = np.ceil(tumour.mesh.bounds[0] / spacing)
+        high = np.floor(tumour.mesh.bounds[1] / spacing)
+        axes = [np.arange(a, b + 1) * spacing for a, b in zip(low, high, strict=True)]
+        grid = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
+        inside = tumour.mesh.contains(grid) if contains is None else contains(tumour.mesh, grid)
+        found.append(grid[inside])
+    if not found:
+        return np.zeros((0, 3))
+    return np.unique(np.vstack(found), axis=0)
+
+
+def with_tumours(problem: Problem, meshes: list[trimesh.Trimesh], grid: float) -> Problem:
+    """``problem`` with these tumour meshes and tumour-grid spacing ``grid`` (mm)."""
+    scenario = problem.scenario.model_copy(update={"coverage": Coverage(grid=grid)})
+    tumours = tuple(ShapeGeometry(f"tumors[{i}]", m, ()) for i, m in enumerate(meshes))
+    return replace(problem, scenario=scenario, tumors=tumours)
+
+
+def mesh_of(**shape) -> trimesh.Trimesh:
+    """The mesh of one scenario shape given as keyword, e.g. ``mesh_of(sphere={...})``."""
+    return shape_mesh(Shape.model_validate(shape), "tumour", Path.cwd())
 
 
 @pytest.fixture(scope="module")
@@ -31,8 +83,6 @@ def test_dwell_points_are_cell_centres(problem):
 
 
 def test_zero_dwell_length_gives_the_start(problem):
-    from dataclasses import replace
-
     points = dwell_points(replace(problem.ribbons[0], dwell_length=0.0))
     np.testing.assert_allclose(points[:, 2], 80.0)
     assert len(points) == 3
@@ -50,6 +100,136 @@ def test_sphere_tumour_point_count():
     assert len(points) == pytest.approx(3 * 4 / 3 * math.pi * 9**3, rel=0.02)
 
 
+def test_implant_fig8_tumour_points_match_brute_force():
+    problem = load_scenario("implant-fig8")
+    np.testing.assert_array_equal(tumour_points(problem), brute_force_tumour_points(problem))
+
+
+def _cavity() -> trimesh.Trimesh:
+    outer = to_manifold(mesh_of(box={"center": [0, 0, 0], "size": [6, 6, 6]}))
+    inner = to_manifold(mesh_of(sphere={"center": [0.5, 0, 0], "radius": 2}))
+    return from_manifold(outer - inner)
+
+
+def _unmerged_box() -> trimesh.Trimesh:
+    """A box whose triangles share no vertex indices (its edges are not matched by index)."""
+    box = mesh_of(box={"center": [1, 1, 1], "size": [2, 2, 2]})
+    corners = box.triangles.reshape(-1, 3)
+    return trimesh.Trimesh(corners, np.arange(len(corners)).reshape(-1, 3), process=False)
+
+
+QUARTER_TURN = [[0, -1, 0], [1, 0, 0], [0, 0, 1]]
+TILTED = [[0.36, 0.48, -0.8], [-0.8, 0.6, 0.0], [0.48, 0.64, 0.6]]
+TUMOUR_CASES = {
+    # Faces, edges and corners on grid points: the brute force counts them as outside.
+    "box on the grid": ([{"box": {"center": [1, 1, 1], "size": [2, 2, 2]}}], 1.0),
+    "box on the grid, fine": ([{"box": {"center": [1, 1, 1], "size": [2, 2, 2]}}], 0.2),
+    "box, quarter turn": (
+        [{"box": {"center": [0, 0, 0], "size": [4, 2, 6], "rotation": QUARTER_TURN}}],
+        0.5,
+    ),
+    "box, tilted": (
+        [{"box": {"center": [0.5, 0, 1], "size": [4, 3, 5], "rotation": TILTED}}],
+        0.25,
+    ),
+    "overlapping boxes": (
+        [
+            {"box": {"center": [0, 0, 0], "size": [4, 4, 4]}},
+            {"box": {"center": [2, 2, 2], "size": [4, 4, 4]}},
+        ],
+        1.0,
+    ),
+    "cylinder along z, caps on the grid": (
+        [{"cylinder": {"center": [0, 0, 0], "axis": [0, 0, 1], "radius": 3, "height": 4}}],
+        0.5,
+    ),
+    "cylinder along x": (
+        [{"cylinder": {"center": [0, 0, 0], "axis": [1, 0, 0], "radius": 3, "height": 4}}],
+        0.5,
+    ),
+    "cylinder, oblique": (
+        [{"cylinder": {"center": [0.2, 0, 0], "axis": [1, 2, 3], "radius": 2, "height": 5}}],
+        0.25,
+    ),
+    # Icosphere vertices and edges on grid lines (x = 0, y = 0 planes).
+    "sphere at a grid point": ([{"sphere": {"center": [0, 0, 0], "radius": 4}}], 0.25),
+    "spheres overlapping": (
+        [
+            {"sphere": {"center": [0, 0, 0], "radius": 3}},
+            {"sphere": {"center": [2, 0.5, 0], "radius": 3}},
+        ],
+        0.25,
+    ),
+    "union": (
+        [
+            {
+                "union": [
+                    {"sphere": {"center": [0, 0, 0], "radius": 3}},
+                    {"box": {"center": [2, 0, 0], "size": [4, 2, 2]}},
+                ]
+            }
+        ],
+        0.5,
+    ),
+}
+
+
+#: Cases where ``mesh.contains`` decides some points on the surface at random (it retries
+#: undecided points along a random direction; here grid points on edges of the union); the
+#: fast function decides them by :func:`ray_contains`, the same way every time.
+RANDOM_ON_SURFACE = {"union"}
+
+
+@pytest.mark.parametrize("case", sorted(TUMOUR_CASES))
+def test_tumour_points_match_brute_force(problem, case):
+    shapes, grid = TUMOUR_CASES[case]
+    check = with_tumours(problem, [mesh_of(**shape) for shape in shapes], grid)
+    fast = tumour_points(check)
+    assert len(fast) > 0
+    np.testing.assert_array_equal(fast, brute_force_tumour_points(check, ray_contains))
+    np.testing.assert_array_equal(tumour_points(check), fast)
+    if case not in RANDOM_ON_SURFACE:
+        np.testing.assert_array_equal(fast, brute_force_tumour_points(check))
+
+
+@pytest.mark.parametrize("make", [_cavity, _unmerged_box], ids=["cavity", "unmerged"])
+def test_tumour_points_of_odd_meshes_match_brute_force(problem, make):
+    check = with_tumours(problem, [make()], 0.5)
+    np.testing.assert_array_equal(tumour_points(check), brute_force_tumour_points(check))
+
+
+def test_columns_crossing_an_open_mesh_an_odd_number_of_times_use_the_ray_test(problem):
+    box = mesh_of(box={"center": [2, 2, 2], "size": [4, 4, 4]})
+    top = np.flatnonzero(box.triangles_center[:, 2] == 4)
+    opened = trimesh.Trimesh(box.vertices, np.delete(box.faces, top[0], axis=0), process=False)
+    grid = _GridBox.around(opened.bounds, 1.0)
+    assert np.all(grid.low == 0)  # local grid indices are global ones here
+    column, _, odd = _column_crossings(opened, grid)
+    # Open columns: one crossing (the bottom), under the removed half of the top face.
+    assert len(odd) > 0 and not np.isin(odd, column).any()
+    points = {tuple(p) for p in tumour_points(with_tumours(problem, [opened], 1.0))}
+    for flat in odd:
+        i, j = divmod(int(flat), int(grid.shape[1]))
+        line = np.array([[i, j, k] for k in range(int(grid.shape[2]))], dtype=float)
+        expected = {tuple(p) for p in line[ray_contains(opened, line)]}
+        assert {p for p in points if p[:2] == (i, j)} == expected
+
+
+def test_tumour_points_hand_counted(problem):
+    # A 2 x 2 x 2 box on the grid: 27 points in its closure, of which only the centre is
+    # strictly inside (points on the surface count as outside, as the ray test says).
+    box = mesh_of(box={"center": [1, 1, 1], "size": [2, 2, 2]})
+    np.testing.assert_array_equal(tumour_points(with_tumours(problem, [box], 1.0)), [[1, 1, 1]])
+    # At 0.5 mm the open box holds 3 x 3 x 3 points; a copy shifted by 0.5 mm adds its x = 2
+    # layer of 3 x 3 (its x = 0.5 face lies inside the first box, its x = 1 ... 1.5 are shared).
+    shifted = mesh_of(box={"center": [1.5, 1, 1], "size": [2, 2, 2]})
+    points = tumour_points(with_tumours(problem, [box, shifted], 0.5))
+    assert len(points) == 27 + 9
+    assert len(np.unique(points, axis=0)) == len(points)
+    assert np.all(np.diff(points @ [1e6, 1e3, 1]) > 0)  # lexicographic order
+    assert tumour_points(with_tumours(problem, [], 1.0)).shape == (0, 3)
+
+
 def test_hand_computed_coverage(problem):
     plan = plan_of(problem, [steps_to_entry(problem, problem.ribbons[0])])
     result = coverage(problem, plan)
@@ -60,9 +240,22 @@ def test_hand_computed_coverage(problem):
     np.testing.assert_allclose(result.fraction([11.4, 12.0, 13.0]), [0.0, 0.5, 1.0])
 
 
-def test_failed_ribbons_cover_nothing(problem):
-    from dataclasses import replace
+def test_single_dwell_point_by_hand(problem):
+    # One channel with no dwell segment: its only dwell point is the start (0, 0, 80).
+    spec = replace(problem.ribbons[0], channels=1, width=problem.ribbons[0].pitch, dwell_length=0)
+    single = replace(problem, ribbons=(spec,))
+    plan = plan_of(single, [steps_to_entry(single, spec)])
+    result = coverage(single, plan)
+    assert result.tumour_points == 8 and result.dwell_points == 1
+    # Squared distances from (0, 0, 80): 81, 82, 82, 83 for the z = 71 layer, then
+    # 100, 101, 101, 102 for z = 70.
+    np.testing.assert_allclose(result.nearest, np.sqrt([100, 81, 101, 82, 101, 82, 102, 83]))
+    fractions = result.fraction([8.9, 9.01, 9.06, 9.2, 10.01, 10.06, 10.1])
+    np.testing.assert_allclose(fractions, np.array([0, 1, 3, 4, 5, 7, 8]) / 8)
+    assert result.eps_100 == pytest.approx(math.sqrt(102))
 
+
+def test_failed_ribbons_cover_nothing(problem):
     plan = plan_of(problem, [steps_to_entry(problem, problem.ribbons[0])])
     failed = replace(plan, ribbons=(replace(plan.ribbons[0], status="failed"),))
     result = coverage(problem, failed)

@@ -9,15 +9,14 @@ from __future__ import annotations
 
 import json
 import math
-import os
 import re
-import tempfile
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from ribbonplan.errors import PlanFormatError
+from ribbonplan.io.files import write_atomically
 from ribbonplan.plan import FAILED, SOLVED, Plan, RibbonPlan
 
 PLAN_FORMAT = "ribbonplan/plan-1"
@@ -71,6 +70,7 @@ def plan_to_json(plan: Plan) -> str:
     """The plan as JSON text: indented, with each list of numbers (a pose, a control) on one
     line. Floats are written exactly (shortest round-trip form)."""
     text = json.dumps(plan_to_dict(plan), indent=1, allow_nan=False)
+
     def one_line(match: re.Match) -> str:
         return "[" + ", ".join(number.strip() for number in match.group(1).split(",")) + "]"
 
@@ -79,18 +79,8 @@ def plan_to_json(plan: Plan) -> str:
 
 def write_plan(plan: Plan, path: str | Path) -> Path:
     """Write ``plan`` as JSON to ``path`` atomically; returns the path."""
-    target = Path(path)
-    target.parent.mkdir(parents=True, exist_ok=True)
     text = plan_to_json(plan)
-    handle, temporary = tempfile.mkstemp(prefix=f".{target.name}.", dir=target.parent)
-    try:
-        with os.fdopen(handle, "w", encoding="utf-8") as stream:
-            stream.write(text)
-        os.replace(temporary, target)
-    except BaseException:
-        Path(temporary).unlink(missing_ok=True)
-        raise
-    return target
+    return write_atomically(Path(path), lambda temporary: temporary.write_text(text, "utf-8"))
 
 
 def read_plan(path: str | Path) -> Plan:

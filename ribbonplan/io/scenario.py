@@ -25,7 +25,6 @@ from ribbonplan.geometry.collision import (
     ConvexPieces,
     boundary_clearance,
     distances_to_solid,
-    mesh_solid,
     min_distance_between,
 )
 from ribbonplan.geometry.entry import EntryRegion
@@ -182,9 +181,7 @@ def _check_dwell_segments(problem: Problem) -> None:
     vertices = np.stack([dwell_vertices(ribbon) for ribbon in problem.ribbons])
     pieces = ConvexPieces(vertices)
     single = [ConvexPieces(piece[None]) for piece in vertices]
-    wall = boundary_clearance(
-        pieces, problem.extended_implant, mesh_solid(problem.extended_implant)
-    )
+    wall = boundary_clearance(pieces, problem.extended_implant, problem.wall)
     need = problem.clearance - DISTANCE_TOLERANCE
     for i, ribbon in enumerate(problem.ribbons):
         where = f"ribbons[{i}] ({ribbon.name}).start"

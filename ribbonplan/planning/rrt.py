@@ -6,19 +6,34 @@ ribbon from the first tree on, and each solved ribbon's swept pieces become obst
 ribbons after it.
 
 An iteration draws a target point (:mod:`.sampling`) and picks the node nearest to it by the
-reachability-guided distance (:func:`reachability_distance`; in a fraction
-:data:`TWIST_AWARE_FRACTION` of the iterations also counting the straight run a ribbon needs
-to twist its normal towards the point, :func:`twist_lead`). From that node it samples ``K``
-step controls within the bounds, integrates them at once and keeps the one ending closest to
-the point one step along the reachability arc (:func:`~.sampling.arc_point`); the edge joins
-the tree when its swept volume keeps its clearance (:mod:`.validity`). A node whose extension
-fails only serves targets within :data:`DOMAIN_RADIUS` afterwards (dynamic-domain RRT).
-Targets from the entry region are followed greedily, step after step, for up to
-:data:`CONNECT_STEPS` steps. An edge that crosses the entry plane is shortened to end exactly
-on it; if that last cross-section obeys the entry rule and the shortened edge is clear, the
-ribbon is solved.
+reachability-guided distance: the paper's arc length (:func:`reachability_distance`) plus
+the straight run the node needs first to twist its normal into the arc's plane
+(:func:`twist_lead`, :data:`TWIST_AWARE`). From that node it samples ``K`` step controls
+within the bounds (the twist of half of them turning the normal towards the point),
+integrates them at once and keeps the one ending closest to the point one step along the
+reachability arc (:func:`~.sampling.arc_point`); the edge joins the tree when its swept
+volume keeps its clearance (:mod:`.validity`).
 
-Deterministic: every draw comes from numpy Generators seeded with ``(seed, ribbon index)``;
+Additions to the paper's algorithm, each measured with ``benchmarks/rrt.py``:
+
+* Connect: a target is followed step after step for up to :data:`CONNECT_STEPS` steps, a
+  free-space target until the tree is within one step of it, an entry-region target (the
+  best of :data:`GOAL_CANDIDATES` draws, aimed at straight) until the goal or a collision.
+  A free-space target that no node can reach makes the iteration a goal iteration (ribbons
+  that start facing the entry, with the implant behind them, then need few iterations).
+* Dynamic domains: a node whose extension failed, or whose straight continuation for
+  :data:`LOOKAHEAD` mm is blocked, only serves targets within :data:`DOMAIN_RADIUS`.
+* The twist lead in the distance, above.
+* Restarts: a tree that has not reached the goal after :data:`RESTART_ITERATIONS`
+  iterations (then twice as many, and so on) is dropped and grown anew.
+* Prioritised re-planning: a ribbon that fails after others were solved (which may block
+  it) is planned first in another attempt (``RRTSettings.attempts``).
+
+An edge that crosses the entry plane is shortened to end exactly on it; if that last
+cross-section obeys the entry rule and the shortened edge is clear, the ribbon is solved.
+
+Deterministic: every draw comes from numpy Generators seeded with ``(seed, ribbon index)``
+(and the attempt, from the second on);
 the time limit can only cut a run short. Lengths are millimetres, angles radians, times
 seconds.
 """
@@ -43,7 +58,6 @@ from ribbonplan.planning.sampling import (
     ControlSampler,
     Footprints,
     TargetSampler,
-    Uniforms,
     arc_point,
     twist_towards,
 )
@@ -86,15 +100,26 @@ PROGRESS_INTERVAL = 100
 
 # Tuning constants of the search (measured with benchmarks/rrt.py on the built-in scenarios).
 
-#: Entry-region targets are followed for up to this many extensions in a row ("connect").
+#: Targets are followed for up to this many extensions in a row ("connect"); free-space
+#: targets until the tree is within one step of them.
 CONNECT_STEPS = 100
+#: Entry targets drawn per goal iteration; the one the tree reaches by the shortest arc is
+#: connected to (ribbons then land where they naturally head, not across the implant).
+GOAL_CANDIDATES = 8
 #: After an extension from a node fails, only targets this close (mm) may select the node.
 DOMAIN_RADIUS = 5.0
-LOOKAHEAD = 0.0
-#: Fraction of iterations whose nearest-node search counts the run needed to twist.
-TWIST_AWARE_FRACTION = 0.25
+#: A new node whose straight continuation for this long (mm) is not clear gets the restricted
+#: domain at once: nodes facing a wall then stop serving far targets (which they cannot reach)
+#: before they fail, so that far targets go to nodes with room ahead.
+LOOKAHEAD = 10.0
+#: Whether the nearest-node search counts the straight run a node needs to twist its normal
+#: towards the target (:func:`twist_lead`); the paper's distance (False) ignores torsion.
+TWIST_AWARE = True
 #: Targets closer (mm) than this to a node's tangent line need no twist in that search.
 TWIST_TOLERANCE = 2.0
+#: Iterations after which a tree that has not reached the goal is grown anew (then twice as
+#: many, and so on); 0 never restarts.
+RESTART_ITERATIONS = 5000
 #: Trees with at least this many nodes use a k-d tree prefilter in the nearest-node search.
 PREFILTER_MIN_NODES = 2048
 #: Euclidean neighbours the prefilter evaluates first to bound the reachability distance.
@@ -127,6 +152,11 @@ class RRTSettings:
             ``max_step``.
         order: planning order of the ribbons, one of :data:`ORDERS`, by the distance of
             their start positions to the entry region.
+        attempts: how many times the sequence may be planned (>= 1). When a ribbon fails
+            after another was solved (which may block it), the sequence is planned again
+            with fresh draws and the failed ribbons first (prioritised planning); the attempt
+            with the most solved ribbons is returned. The time limit applies per ribbon and
+            attempt.
     """
 
     seed: int = 0
@@ -136,6 +166,7 @@ class RRTSettings:
     goal_bias: float = 0.05
     step_length: float | None = None
     order: str = "given"
+    attempts: int = 3
 
     def __post_init__(self) -> None:
         """Check every value; ``ValueError`` names the first bad one."""
@@ -153,9 +184,10 @@ class RRTSettings:
              or (_is_number(self.step_length) and 0 < self.step_length < math.inf),
              "step_length must be None or a finite length in mm > 0"),
             (self.order in ORDERS, f"order must be one of {', '.join(ORDERS)}"),
+            (_is_int(self.attempts) and self.attempts >= 1, "attempts must be an int >= 1"),
         )  # fmt: skip
         names = ("seed", "time_limit", "max_iterations", "controls_per_extension",
-                 "goal_bias", "step_length", "order")  # fmt: skip
+                 "goal_bias", "step_length", "order", "attempts")  # fmt: skip
         for (ok, message), name in zip(checks, names, strict=True):
             if not ok:
                 raise ValueError(f"{message}, got {getattr(self, name)!r}")
@@ -195,6 +227,7 @@ class RibbonResult:
         iterations: iterations run.
         tree_size: nodes in the tree at the end.
         collision_queries: edges (swept volumes) checked for collision.
+        restarts: times the tree was dropped and grown anew (:data:`RESTART_ITERATIONS`).
         time: seconds spent on this ribbon.
     """
 
@@ -206,6 +239,7 @@ class RibbonResult:
     iterations: int
     tree_size: int
     collision_queries: int
+    restarts: int
     time: float
 
     @property
@@ -213,14 +247,15 @@ class RibbonResult:
         """Whether the ribbon reached the entry region."""
         return self.status == SOLVED
 
-    def stats(self) -> dict[str, float | int | str]:
-        """Deterministic statistics (JSON-compatible) for plan files, so that a plan is the
-        same byte for byte for a seed; the time is in :attr:`time`."""
+    def stats(self) -> dict[str, int | str]:
+        """Plain statistics (JSON-compatible) for plan files: deterministic ones only, so that
+        the same seed writes the same plan (the time is in :attr:`time`)."""
         return {
             "status": self.status,
             "iterations": self.iterations,
             "tree_size": self.tree_size,
             "collision_queries": self.collision_queries,
+            "restarts": self.restarts,
         }
 
 
@@ -230,15 +265,17 @@ class RRTResult:
 
     Attributes:
         ribbons: one result per ribbon, in the scenario's order.
-        order: the ribbons' names in the order they were planned.
+        order: the ribbons' names in the order they were planned (in the attempt returned).
         time: total seconds.
         settings: the settings used.
+        attempts: sequences planned (see ``RRTSettings.attempts``).
     """
 
     ribbons: tuple[RibbonResult, ...]
     order: tuple[str, ...]
     time: float
     settings: RRTSettings
+    attempts: int = 1
 
     @property
     def solved(self) -> bool:
@@ -257,7 +294,8 @@ class RRTResult:
 
         Solved ribbons carry their poses and controls ``(s / delta, k / s, w / s)``; the
         others are ``"failed"`` with empty poses and controls and the reason. Each ribbon's
-        ``extra["rrt"]`` and the plan's ``extra["stages"]["rrt"]`` hold the statistics.
+        ``extra["rrt"]`` and the plan's ``extra["stages"]["rrt"]`` hold the deterministic
+        statistics (no times), so that a seed always writes the same plan.
 
         Args:
             problem: the problem these results were planned for.
@@ -274,7 +312,7 @@ class RRTResult:
             _ribbon_plan(spec, result, delta)
             for spec, result in zip(problem.ribbons, self.ribbons, strict=True)
         )
-        stage = {"order": list(self.order), "seed": self.settings.seed}
+        stage = {"order": list(self.order), "seed": self.settings.seed, "attempts": self.attempts}
         return Plan(problem.name, delta, ribbons, {"stages": {"rrt": stage}})
 
 
@@ -489,28 +527,33 @@ class _Nearest:
     depends on the prefilter.
     """
 
-    def __init__(self, tree: _Tree, limits: Limits) -> None:
+    def __init__(self, tree: _Tree, limits: Limits, twist_tolerance: float | None) -> None:
         self.tree = tree
         self.limits = limits
+        self.twist_tolerance = twist_tolerance
         self._kd: cKDTree | None = None
         self._built = 0
         self._skip = 0
 
-    def __call__(self, point: np.ndarray, twist_aware: bool = False) -> int | None:
+    def __call__(self, point: np.ndarray) -> int | None:
         """Index of the node nearest to ``point`` (3,), or None if none can reach it."""
+        return self.best(point)[0]
+
+    def best(self, point: np.ndarray) -> tuple[int | None, float]:
+        """The node nearest to ``point`` (3,) (None if none can reach it) and its distance."""
         tree, size = self.tree, self.tree.size
         chord = tree.norms[:size] - 2.0 * (tree.axes[3, :size] @ point) + point @ point
         np.maximum(chord, 0.0, out=chord)
         self._skip = max(self._skip - 1, 0)
         if size >= PREFILTER_MIN_NODES and self._skip == 0:
             first = self._neighbours(point, size)
-            bound = float(self._distance(first, point, chord[first], twist_aware).min())
+            bound = float(self._distance(first, point, chord[first]).min())
             if math.isfinite(bound):
                 index = np.flatnonzero(chord <= bound * bound * (1 + 1e-9) + 1e-12)
                 if 2 * len(index) < size:
-                    return _argmin(self._distance(index, point, chord[index], twist_aware), index)
+                    return _argmin(self._distance(index, point, chord[index]), index)
             self._skip = PREFILTER_BACKOFF
-        everything = self._distance(slice(0, size), point, chord, twist_aware)
+        everything = self._distance(slice(0, size), point, chord)
         return _argmin(everything, np.arange(size))
 
     def _neighbours(self, point: np.ndarray, size: int) -> np.ndarray:
@@ -521,17 +564,17 @@ class _Nearest:
         return np.concatenate([np.asarray(near, dtype=np.int64), np.arange(self._built, size)])
 
     def _distance(
-        self, index: np.ndarray | slice, point: np.ndarray, chord: np.ndarray, twist_aware: bool
+        self, index: np.ndarray | slice, point: np.ndarray, chord: np.ndarray
     ) -> np.ndarray:
         """Distances (mm) of the nodes at ``index`` whose squared chords are ``chord``."""
         tree, limits = self.tree, self.limits
         along = tree.axes[0, index] @ point - tree.dots[0, index]
         side_squared = np.maximum(chord - along * along, 0.0)
         squared, lead = chord, 0.0
-        if twist_aware:
+        if self.twist_tolerance is not None:
             across_n = tree.axes[1, index] @ point - tree.dots[1, index]
             across_b = tree.axes[2, index] @ point - tree.dots[2, index]
-            lead = twist_lead(across_n, across_b, limits.max_torsion, TWIST_TOLERANCE)
+            lead = twist_lead(across_n, across_b, limits.max_torsion, self.twist_tolerance)
             lead[lead * limits.max_torsion > limits.max_total_torsion - tree.torsion[index]] = (
                 np.inf
             )
@@ -543,9 +586,16 @@ class _Nearest:
         return reach
 
 
-def _argmin(distance: np.ndarray, index: np.ndarray) -> int | None:
+def _distance(pose: np.ndarray, point: np.ndarray) -> float:
+    """Euclidean distance (mm) from the position of ``pose`` (4, 4) to ``point`` (3,)."""
+    return float(np.linalg.norm(pose[:3, 3] - point))
+
+
+def _argmin(distance: np.ndarray, index: np.ndarray) -> tuple[int | None, float]:
     best = int(np.argmin(distance))
-    return int(index[best]) if math.isfinite(distance[best]) else None
+    if not math.isfinite(distance[best]):
+        return None, math.inf
+    return int(index[best]), float(distance[best])
 
 
 # ----------------------------------------------------------------------------- one ribbon
@@ -569,6 +619,7 @@ class _Shared:
     checker: PieceChecker
     footprints: Footprints
     progress: Progress | None
+    attempt: int
 
 
 class _RibbonPlanner:
@@ -580,18 +631,21 @@ class _RibbonPlanner:
         self.index = index
         self.spec = shared.problem.ribbons[index]
         self.radius = corner_radius(self.spec.width, self.spec.thickness)
-        seeds = np.random.SeedSequence([shared.settings.seed, index]).spawn(3)
-        targets, controls, coins = (np.random.default_rng(s) for s in seeds)
+        entropy = [shared.settings.seed, index] + ([shared.attempt] if shared.attempt else [])
+        seeds = np.random.SeedSequence(entropy).spawn(2)
+        targets, controls = (np.random.default_rng(s) for s in seeds)
         inset = shared.problem.clearance + SAFETY_MARGIN + self.spec.thickness / 2
         self.sampler = TargetSampler(
             shared.problem, targets, shared.settings.goal_bias, shared.step_length, inset,
             shared.footprints,
         )  # fmt: skip
         self.controls = ControlSampler(controls, shared.problem.limits, shared.step_length)
-        self.coins = Uniforms(coins, 1)
         self.tree = _Tree(self.spec.start)
-        self.nearest = _Nearest(self.tree, shared.problem.limits)
+        twist = TWIST_TOLERANCE if TWIST_AWARE else None
+        self.nearest = _Nearest(self.tree, shared.problem.limits, twist)
         self.queries = 0
+        self.restarts = 0
+        self._ahead = np.array([LOOKAHEAD, 0.0, 0.0])
 
     def run(self) -> RibbonResult:
         """Grow the tree until the entry region is reached or a limit runs out."""
@@ -601,10 +655,15 @@ class _RibbonPlanner:
         if reason is not None:
             return self._result(INVALID_START, reason, 0, started)
         status, iteration = MAX_ITERATIONS, 0
+        length = next_restart = RESTART_ITERATIONS
         for iteration in range(1, settings.max_iterations + 1):
             if time.perf_counter() - started > settings.time_limit:
                 status, iteration = TIMEOUT, iteration - 1
                 break
+            if next_restart and iteration > next_restart:
+                self._restart()
+                length *= 2
+                next_restart += length
             solution = self._iterate()
             if iteration % PROGRESS_INTERVAL == 0 and solution is None:
                 self._report(iteration)
@@ -616,6 +675,12 @@ class _RibbonPlanner:
         reason = f"{DESCRIPTIONS[status]} ({limit}, tree of {self.tree.size} nodes)"
         return self._result(status, reason, iteration, started)
 
+    def _restart(self) -> None:
+        """Drop the tree and grow a new one from the start pose (the draws go on)."""
+        self.tree = _Tree(self.spec.start)
+        self.nearest = _Nearest(self.tree, self.problem.limits, self.nearest.twist_tolerance)
+        self.restarts += 1
+
     def _report(self, iteration: int) -> None:
         if self.shared.progress is not None:
             self.shared.progress(self.spec.name, iteration, self.tree.size)
@@ -623,69 +688,72 @@ class _RibbonPlanner:
     def _iterate(self) -> _Solution | None:
         """One iteration: a target, its nearest node, one extension (or a connect)."""
         point, from_entry = self.sampler.next()
-        twist_aware = bool(self.coins.take(1)[0, 0] < TWIST_AWARE_FRACTION)
-        node = self.nearest(point, twist_aware)
-        if node is None:
-            return None
-        if from_entry:
-            return self._connect(node, point)
-        outcome = self._extend(node, point, self._arc_aim)
-        return outcome if isinstance(outcome, _Solution) else None
+        node, distance = self.nearest.best(point)
+        if not from_entry and node is not None:
+            return self._connect(node, point, toward_entry=False)
+        if not from_entry:  # no node reaches it: a goal iteration instead
+            point = self.sampler.entry_point()
+            node, distance = self.nearest.best(point)
+        for _ in range(GOAL_CANDIDATES - 1):
+            other = self.sampler.entry_point()
+            closer, length = self.nearest.best(other)
+            if length < distance:
+                point, node, distance = other, closer, length
+        return None if node is None else self._connect(node, point, toward_entry=True)
 
-    def _connect(self, node: int, point: np.ndarray) -> _Solution | None:
-        """Extend from ``node`` straight for an entry target, step after step, until the goal
-        is reached (the solution) or an extension fails."""
+    def _connect(self, node: int, point: np.ndarray, toward_entry: bool) -> _Solution | None:
+        """Extend from ``node`` towards ``point``, step after step, until the goal is reached
+        (the solution), an extension fails, a free-space target is within one step, or
+        :data:`CONNECT_STEPS` steps were taken."""
+        step_length = self.shared.step_length
         for _ in range(CONNECT_STEPS):
-            outcome = self._extend(node, point, self._point_aim)
+            outcome = self._extend(node, point, toward_entry)
             if not isinstance(outcome, int):
                 return outcome
             node = outcome
+            if not toward_entry and _distance(self.tree.poses[node], point) < step_length:
+                return None
         return None
 
-    def _arc_aim(self, pose: np.ndarray, point: np.ndarray) -> np.ndarray | None:
-        """Aim one step along the reachability arc (free-space targets)."""
-        limits = self.problem.limits
-        return arc_point(pose, point, self.shared.step_length, limits.max_curvature)
+    def _extend(self, node: int, point: np.ndarray, toward_entry: bool) -> int | _Solution | None:
+        """Extend ``node`` towards ``point``: the new node, a solution, or None.
 
-    @staticmethod
-    def _point_aim(pose: np.ndarray, point: np.ndarray) -> np.ndarray:
-        """Aim at the target itself (entry targets: turn towards it, then go straight)."""
-        return point
-
-    def _extend(self, node: int, point: np.ndarray, aim_at) -> int | _Solution | None:
-        """Extend ``node`` towards ``point``: the new node, a solution, or None."""
+        Towards a free-space target the extension aims one step along the reachability arc,
+        and half the sampled twists turn the normal towards the target; towards an entry target
+        (a connect) it aims at the target itself (turn to face it, then go straight) and does
+        not steer the twist, which would only spend torsion.
+        """
         tree, limits = self.tree, self.problem.limits
         pose = tree.poses[node]
-        aim = aim_at(pose, point)
-        if aim is None:
-            return None
+        if toward_entry:
+            aim, twist = point, None
+        else:
+            aim = arc_point(pose, point, self.shared.step_length, limits.max_curvature)
+            if aim is None:
+                return None
+            twist = twist_towards(pose, point, tree.steps[node, 2])
         controls = self.controls.sample(
             self.shared.settings.controls_per_extension,
             limits.max_total_curvature - tree.curvature[node],
             limits.max_total_torsion - tree.torsion[node],
-            twist_towards(pose, point, tree.steps[node, 2]),
+            twist,
         )
         # Every candidate at the fractions j / m of its step, m sub-pieces for the sharpest.
         count = int(edge_subdivision(controls, self.radius)[0].max())
         fractions = np.arange(1, count + 1)[:, None, None] / count
         along = propagate(pose, fractions * controls)  # (m, K, 4, 4)
-        ends = along[-1]
-        best = int(np.argmin(np.linalg.norm(ends[:, :3, 3] - aim, axis=1)))
-        step, end = controls[best], ends[best]
+        best = int(np.argmin(np.linalg.norm(along[-1, :, :3, 3] - aim, axis=1)))
+        step, end = controls[best], along[-1, best]
         if self.problem.entry.plane_offset(end[:3, 3]) >= 0.0:
             solution = self._goal(node, step)
             if solution is not None:
                 return solution
-        else:
-            poses = np.concatenate([pose[None], along[:, best]])
-            error = hull_error(step, count, self.radius)[0]
-            if self._pieces_free(poses, error):
-                child = tree.add(node, step, end)
-                if LOOKAHEAD:
-                    ahead = np.array([LOOKAHEAD, 0.0, 0.0])
-                    if not self._edge_free(end, ahead, propagate(end, ahead)):
-                        tree.domain[child] = DOMAIN_RADIUS**2
-                return child
+        elif self._pieces_free(np.concatenate([pose[None], along[:, best]]),
+                               hull_error(step, count, self.radius)[0]):  # fmt: skip
+            child = tree.add(node, step, end)
+            if not self._edge_free(end, self._ahead, propagate(end, self._ahead)):
+                tree.domain[child] = DOMAIN_RADIUS**2
+            return child
         tree.domain[node] = min(tree.domain[node], DOMAIN_RADIUS**2)
         return None
 
@@ -738,6 +806,7 @@ class _RibbonPlanner:
             iterations=iteration,
             tree_size=self.tree.size,
             collision_queries=self.queries,
+            restarts=self.restarts,
             time=time.perf_counter() - started,
         )
 
@@ -765,17 +834,45 @@ def plan_rrt(
     """
     settings = RRTSettings() if settings is None else settings
     started = time.perf_counter()
-    shared = _Shared(
-        problem, settings, settings.resolved_step_length(problem), PieceChecker(problem),
-        Footprints(), progress,
-    )  # fmt: skip
-    for i, spec in enumerate(problem.ribbons):
-        shared.checker.fixed.add(dwell_vertices(spec)[None], 0.0, i)
+    step_length = settings.resolved_step_length(problem)
     order = planning_order(problem, settings.order)
-    results = {index: _RibbonPlanner(shared, index).run() for index in order}
+    best: tuple[dict[int, RibbonResult], tuple[int, ...]] | None = None
+    for attempt in range(settings.attempts):
+        shared = _Shared(
+            problem, settings, step_length, PieceChecker(problem), Footprints(), progress,
+            attempt,
+        )  # fmt: skip
+        for i, spec in enumerate(problem.ribbons):
+            shared.checker.fixed.add(dwell_vertices(spec)[None], 0.0, i)
+        results = {index: _RibbonPlanner(shared, index).run() for index in order}
+        if best is None or _solved_count(results) > _solved_count(best[0]):
+            best = results, order
+        blocked = _blocked(results, order)
+        if not blocked:
+            break
+        order = blocked + tuple(i for i in order if i not in blocked)
+    results, order = best
     return RRTResult(
         ribbons=tuple(results[i] for i in range(len(problem.ribbons))),
         order=tuple(problem.ribbons[i].name for i in order),
         time=time.perf_counter() - started,
         settings=settings,
+        attempts=attempt + 1,
     )
+
+
+def _solved_count(results: dict[int, RibbonResult]) -> int:
+    return sum(result.solved for result in results.values())
+
+
+def _blocked(results: dict[int, RibbonResult], order: tuple[int, ...]) -> tuple[int, ...]:
+    """The unsolved ribbons (in ``order``) that ribbons solved before them may have blocked;
+    ribbons with an invalid start are never blocked."""
+    blocked, solved_before = [], False
+    for index in order:
+        result = results[index]
+        if result.solved:
+            solved_before = True
+        elif solved_before and result.status != INVALID_START:
+            blocked.append(index)
+    return tuple(blocked)

@@ -292,18 +292,22 @@ class TargetSampler:
             self._coins, self._used[2] = self.rng.uniform(size=BATCH), 0
         self._used[2] += 1
         if self._free_exhausted or self._coins[self._used[2] - 1] < self.goal_bias:
-            if self._used[1] == len(self._entry):
-                entry = self.problem.entry
-                self._entry = entry_points(self.rng, entry, BATCH, self.inset, self.depth)
-                self._used[1] = 0
-            self._used[1] += 1
-            return self._entry[self._used[1] - 1], True
+            return self.entry_point(), True
         if self._used[0] == len(self._free):
             self._refill()
             if self._free_exhausted:
                 return self.next()
         self._used[0] += 1
         return self._free[self._used[0] - 1], False
+
+    def entry_point(self) -> np.ndarray:
+        """One target point (3,) in mm from the entry region (see :func:`entry_points`)."""
+        if self._used[1] == len(self._entry):
+            entry = self.problem.entry
+            self._entry = entry_points(self.rng, entry, BATCH, self.inset, self.depth)
+            self._used[1] = 0
+        self._used[1] += 1
+        return self._entry[self._used[1] - 1]
 
     def _refill(self) -> None:
         low, high = self.problem.implant.mesh.bounds

@@ -98,6 +98,8 @@ log = logging.getLogger(__name__)
 
 #: Optimization modes.
 MODES = ("simultaneous", "sequential")
+#: The tightest OSQP tolerance :func:`solve_qp` asks for.
+MIN_QP_TOLERANCE = 1e-10
 #: Result statuses: every ribbon optimized and verified; in sequential mode, some ribbons
 #: kept their input; the final iterate failed and an earlier verified one was returned; the
 #: input ribbons were returned.
@@ -518,19 +520,22 @@ def solve_qp(
 ) -> tuple[np.ndarray, float, _QP]:
     """Solve the model's QP in a box (re-using ``qp``, warm-started, when given).
 
-    OSQP solves to ``qp_tolerance``. A coarse solution is poor where the objective is
+    OSQP solves to ``qp_tolerance``, or to ``1e-4`` times the objective when that is
+    smaller (near a straight ribbon the objective is tiny, and a coarse step would be
+    rejected until the box collapses). A coarse solution is poor where the objective is
     nearly flat, so when it predicts a merit improvement below ``qp_refine`` times the
-    objective, the QP is solved again, warm-started, to ``qp_tolerance * 1e-2``.
+    objective, the QP is solved again, warm-started, 100 times tighter.
 
     Returns:
         ``(d (n,), the model merit improvement at d, the QP object)``.
     """
     qp = _QP(model, mu, settings) if qp is None else qp
     old = model.merit_at(np.zeros(model.layout.size), mu)
-    d = qp.solve(box)
+    tolerance = max(min(settings.qp_tolerance, 1e-4 * model.objective), MIN_QP_TOLERANCE)
+    d = qp.solve(box, tolerance)
     predicted = old - model.merit_at(d, mu)
     if predicted < max(settings.qp_refine * model.objective, settings.min_improvement):
-        fine = qp.solve(box, settings.qp_tolerance * 1e-2)
+        fine = qp.solve(box, tolerance * 1e-2)
         better = old - model.merit_at(fine, mu)
         if better > predicted:
             d, predicted = fine, better
@@ -629,6 +634,9 @@ def _trust_region_steps(run: _Run, model: Model, settings: SQPSettings) -> bool:
     while run.box >= settings.min_box:
         spent = 0 if qp is None else qp.iterations
         d, predicted, qp = solve_qp(model, run.box, run.mu, settings, qp)
+        if predicted < 0.0:  # OSQP stopped short of the optimum: a smaller box is easier
+            run.box *= settings.box_shrink
+            continue
         if predicted < max(settings.min_improvement,
                            settings.min_relative_improvement * run.current.value):  # fmt: skip
             return True

@@ -48,7 +48,6 @@ from ribbonplan.geometry.collision import (
     Solid,
     boundary_clearance,
     distances_to_solid,
-    mesh_solid,
     pairwise_distances,
 )
 from ribbonplan.geometry.ribbon import cross_section_corners, dwell_vertices, piece_vertices
@@ -740,7 +739,7 @@ class CollisionWorld:
         self.hull_errors = np.asarray(hull_errors, float)
         self.margin, self.cutoff = margin, cutoff
         self.wall_mesh = problem.extended_implant
-        self.wall = mesh_solid(problem.extended_implant)
+        self.wall = problem.wall
         self.obstacles = tuple(solid for shape in problem.obstacles for solid in shape.solids)
         self.obstacle_vertices = tuple(_box_corners(solid) for solid in self.obstacles)
         self.dwell = ConvexPieces(np.stack([dwell_vertices(spec) for spec in self.specs]))

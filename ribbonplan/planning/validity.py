@@ -24,8 +24,9 @@ from dataclasses import dataclass
 
 import coal
 import numpy as np
+import trimesh
 
-from ribbonplan.geometry.collision import ConvexPieces, Solid, mesh_solid
+from ribbonplan.geometry.collision import ConvexPieces, Solid
 from ribbonplan.geometry.entry import EntryRegion
 from ribbonplan.geometry.ribbon import cross_section_corners, piece_vertices
 from ribbonplan.io.schema import Shape
@@ -35,6 +36,7 @@ from ribbonplan.tolerances import DISTANCE_TOLERANCE, TESSELLATION_TOLERANCE
 
 __all__ = [
     "MAX_HULL_ERROR",
+    "MIN_TESSELLATION_SLACK",
     "SAFETY_MARGIN",
     "FixedPieces",
     "ImplantDepthBound",
@@ -59,7 +61,9 @@ SAFETY_MARGIN = 0.02
 #: Largest hull error (mm) of one sub-piece: edges are subdivided until their bound is below.
 MAX_HULL_ERROR = 0.025
 #: The implant meshes lie up to this far (mm) inside the analytic shapes the depth bound uses.
-_TESSELLATION_SLACK = TESSELLATION_TOLERANCE + 1e-6
+#: (shapes.py promises TESSELLATION_TOLERANCE; its icospheres reach 0.0071 mm at a radius of
+#: 25 mm, so twice that, or more when the mesh itself shows more, see ImplantDepthBound.)
+MIN_TESSELLATION_SLACK = 2.0 * TESSELLATION_TOLERANCE
 #: Entry plane offset (mm) that the shortened last step reaches.
 ENTRY_PLANE_TOLERANCE = 1e-10
 
@@ -285,20 +289,34 @@ class ImplantDepthBound:
     The depth inside a convex primitive is concave, so its least value over a convex piece is
     at a vertex; a piece at depth ``d`` inside one primitive of the implant's union is at least
     ``d`` from the union's (and the extended implant's) boundary. The bound is that depth
-    over the best primitive, less the tessellation tolerance of the implant mesh; it is only
-    meaningful when positive. Mesh parts of the implant contribute nothing (coal decides).
+    over the best primitive, less ``slack``: how far the implant mesh lies inside the
+    primitives (at least :data:`MIN_TESSELLATION_SLACK`, or 1.5 times the deepest face centre
+    of the mesh). It is only meaningful when positive. Mesh parts of the implant contribute
+    nothing (coal decides).
+
+    Attributes:
+        parts: the convex primitives of the implant.
+        slack: mm subtracted from the primitives' depth.
     """
 
-    def __init__(self, implant: Shape) -> None:
-        """Build from the scenario's implant shape."""
+    def __init__(self, implant: Shape, mesh: trimesh.Trimesh | None = None) -> None:
+        """Build from the scenario's implant shape and, to measure the slack, its mesh."""
         self.parts = tuple(_convex_parts(implant))
+        self.slack = MIN_TESSELLATION_SLACK
+        if mesh is not None and self.parts:
+            deepest = float(self._depth(mesh.triangles_center[:, None, :]).max())
+            self.slack = max(self.slack, 1.5 * deepest)
 
-    def lower_bound(self, vertices: np.ndarray) -> np.ndarray:
-        """(P,) lower bound (mm) on the wall distance of pieces (P, 8, 3), when positive."""
+    def _depth(self, vertices: np.ndarray) -> np.ndarray:
+        """(P,) the best primitive's least depth (mm) of vertex sets (P, V, 3)."""
         best = np.full(len(vertices), -np.inf)
         for part in self.parts:
             best = np.maximum(best, part.depth(vertices).min(axis=1))
-        return best - _TESSELLATION_SLACK
+        return best
+
+    def lower_bound(self, vertices: np.ndarray) -> np.ndarray:
+        """(P,) lower bound (mm) on the wall distance of pieces (P, 8, 3), when positive."""
+        return self._depth(vertices) - self.slack
 
 
 # ----------------------------------------------------------------------------- broad phase
@@ -435,12 +453,11 @@ class PieceChecker:
         coal_calls: number of coal narrow-phase distance calls so far.
     """
 
-    def __init__(self, problem: Problem, wall: Solid | None = None) -> None:
-        """Build the broad phases of ``problem`` (``wall``: ``mesh_solid`` of its extended
-        implant, built here if not given)."""
+    def __init__(self, problem: Problem) -> None:
+        """Build the broad phases of ``problem``."""
         self.problem = problem
-        self.depth = ImplantDepthBound(problem.scenario.implant)
-        self.wall = mesh_solid(problem.extended_implant) if wall is None else wall
+        self.depth = ImplantDepthBound(problem.scenario.implant, problem.implant.mesh)
+        self.wall = problem.wall
         self.obstacles: tuple[Solid, ...] = tuple(
             solid for shape in problem.obstacles for solid in shape.solids
         )

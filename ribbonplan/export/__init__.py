@@ -1,0 +1,169 @@
+"""Outputs of a plan: STL solids for printing, 3D Slicer markups, a channel table, a viewer.
+
+:func:`export_plan` writes into a folder (see README, "Outputs"):
+
+- ``implant_with_channels.stl``: the implant minus every channel's lumen, ready to print;
+- ``channels.stl``: the lumens (tubes of diameter ``lumen`` from each channel's tip to
+  :data:`~.channels.PAST_ENTRY` mm past the entry plane);
+- ``ribbons.stl``: the ribbon solids (rectangular cross-section), for inspection;
+- ``slicer/``: one 3D Slicer curve per channel and one point list of all dwell points;
+- ``channels.csv``: one row per channel;
+- ``view.html`` and ``view.png``: the interactive page and the static picture.
+
+Everything is written to a temporary folder beside the output folder and moved in at the end,
+so a failed export leaves the folder as it was. Every STL file is read back and checked to be
+watertight before it is moved in. Lengths are millimetres.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+from ribbonplan.errors import InputError
+from ribbonplan.geometry.shapes import from_manifold
+from ribbonplan.io.files import staged_directory, write_atomically
+from ribbonplan.plan import SOLVED, Plan
+from ribbonplan.problem import Problem
+
+from .channels import PAST_ENTRY, plan_channels
+from .slicer import write_markups
+from .stl import (
+    Walls,
+    corner_radius,
+    implant_with_channels,
+    ribbon_solids,
+    thinnest_walls,
+    united_lumens,
+    write_stl,
+)
+from .table import write_channel_table
+from .view import colour_rgb, ribbon_views, write_html, write_png
+
+__all__ = [
+    "DEFAULT_LUMEN",
+    "PAST_ENTRY",
+    "ExportReport",
+    "export_plan",
+    "write_atomically",
+    "write_html",
+    "write_png",
+]
+
+#: Default lumen diameter (mm): passes a 1.65-2 mm catheter.
+DEFAULT_LUMEN = 2.0
+
+IMPLANT_STL = "implant_with_channels.stl"
+CHANNELS_STL = "channels.stl"
+RIBBONS_STL = "ribbons.stl"
+SLICER_DIR = "slicer"
+CHANNELS_CSV = "channels.csv"
+VIEW_HTML = "view.html"
+VIEW_PNG = "view.png"
+
+
+@dataclass(frozen=True)
+class ExportReport:
+    """What :func:`export_plan` wrote and measured.
+
+    Attributes:
+        out_dir: the output folder.
+        files: every file written (slicer files included), in the output folder.
+        lumen: the lumen diameter D (mm).
+        channels: number of channels exported.
+        skipped: names of the plan's ribbons that were not solved (not exported).
+        implant_volume: volume of the implant (mm^3).
+        lumen_volume: volume of the united lumens, the parts past the entry plane included
+            (mm^3).
+        removed_volume: implant volume minus the printed volume: the lumens inside (mm^3).
+        printed_volume: volume of ``implant_with_channels.stl`` (mm^3).
+        walls: the thinnest walls (mm).
+        seconds: wall-clock time of the export.
+    """
+
+    out_dir: Path
+    files: tuple[Path, ...]
+    lumen: float
+    channels: int
+    skipped: tuple[str, ...]
+    implant_volume: float
+    lumen_volume: float
+    removed_volume: float
+    printed_volume: float
+    walls: Walls
+    seconds: float
+
+    def path(self, name: str) -> Path:
+        """The path of output ``name`` (e.g. ``"view.html"``) in the output folder."""
+        return self.out_dir / name
+
+
+def check_lumen(problem: Problem, lumen: float) -> None:
+    """Raise InputError (field ``--lumen``) unless ``lumen`` is a diameter the channels can
+    be swept with: positive, finite and below the smallest bend diameter ``2 / max_curvature``.
+    """
+    if not (math.isfinite(lumen) and lumen > 0):
+        raise InputError("--lumen", f"must be a positive diameter in mm, got {lumen}")
+    bend = 1.0 / problem.limits.max_curvature
+    if corner_radius(lumen) >= bend:
+        raise InputError(
+            "--lumen",
+            f"{lumen:g} mm is too wide for channels bending at radius {bend:g} mm "
+            "(the tube would fold into itself)",
+        )
+
+
+def export_plan(
+    problem: Problem, plan: Plan, out_dir: str | Path, lumen: float = DEFAULT_LUMEN
+) -> ExportReport:
+    """Export the solved ribbons of ``plan`` into ``out_dir`` (see the module docstring).
+
+    The plan is not verified here (``ribbonplan export`` verifies it first).
+
+    Raises:
+        InputError: the lumen diameter is unusable, the plan has no solved ribbon, or a plan
+            ribbon does not match the scenario.
+    """
+    started = time.perf_counter()
+    check_lumen(problem, lumen)
+    if not any(ribbon.status == SOLVED for ribbon in plan.ribbons):
+        raise InputError("ribbons", "the plan has no solved ribbon to export")
+    channels = plan_channels(problem, plan, corner_radius(lumen))
+    views = ribbon_views(problem, plan)
+    lumens = united_lumens(channels, lumen, problem.entry)
+    printed = implant_with_channels(problem.implant.mesh, lumens)
+    lumen_mesh = from_manifold(lumens)
+    ribbons = ribbon_solids([view.solid for view in views])
+    walls = thinnest_walls(problem, channels, lumen)
+    target = Path(out_dir)
+    with staged_directory(target) as staging:
+        for mesh, name in (
+            (printed, IMPLANT_STL),
+            (lumen_mesh, CHANNELS_STL),
+            (ribbons, RIBBONS_STL),
+        ):
+            write_stl(mesh, staging / name)
+        colours = {view.name: colour_rgb(view.colour) for view in views}
+        slicer = write_markups(channels, colours, staging / SLICER_DIR)
+        write_channel_table(channels, staging / CHANNELS_CSV)
+        write_html(problem, plan, staging / VIEW_HTML, views)
+        write_png(problem, plan, staging / VIEW_PNG, views)
+        names = [IMPLANT_STL, CHANNELS_STL, RIBBONS_STL, CHANNELS_CSV, VIEW_HTML, VIEW_PNG]
+        files = [target / name for name in names]
+        files += [target / SLICER_DIR / path.name for path in slicer]
+    implant_volume = float(problem.implant.mesh.volume)
+    return ExportReport(
+        out_dir=target,
+        files=tuple(files),
+        lumen=lumen,
+        channels=len(channels),
+        skipped=tuple(r.name for r in plan.ribbons if r.status != SOLVED),
+        implant_volume=implant_volume,
+        lumen_volume=float(lumens.volume()),
+        removed_volume=implant_volume - float(printed.volume),
+        printed_volume=float(printed.volume),
+        walls=walls,
+        seconds=time.perf_counter() - started,
+    )

@@ -1,0 +1,174 @@
+"""Channel centre lines of a plan: where each catheter runs, from its tip out past the entry.
+
+Channel ``k`` of a ribbon runs at the offset ``ribbon.channel_offsets()[k]`` along the binormal
+of every cross-section (``FORMATS.md``). Its centre line starts at the tip, the far end of the
+dwell segment (``dwell_length`` behind the start pose), follows the ribbon through the start
+pose to its last pose on the entry plane, and then runs straight on along the last tangent
+until the whole lumen end lies :data:`PAST_ENTRY` mm beyond the entry plane, so that the
+boolean cut opens the channel at the entry face. Lengths are millimetres, angles radians.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ribbonplan.errors import InputError
+from ribbonplan.evaluation.coverage import dwell_points
+from ribbonplan.geometry.entry import EntryRegion
+from ribbonplan.geometry.ribbon import dense_sweep
+from ribbonplan.plan import SOLVED, Plan, RibbonPlan
+from ribbonplan.problem import Problem, RibbonSpec
+
+#: How far (mm) every lumen reaches past the entry plane, its end cap's rim included.
+PAST_ENTRY = 1.0
+
+#: Largest distance (mm) between centre-line samples along a curved step.
+CENTRE_LINE_SPACING = 1.0
+
+#: Least ``cos`` of the angle between a ribbon's last tangent and the entry normal.
+MIN_EXIT_COSINE = 0.05
+
+
+@dataclass(frozen=True)
+class Channel:
+    """One channel of a solved ribbon.
+
+    Attributes:
+        ribbon: the ribbon's name.
+        index: the channel's index within its ribbon (0-based, along the binormal).
+        frames: (M, 4, 4) poses along the centre line, tip first: the position column is the
+            centre-line point (mm), the normal and binormal columns span its cross-section.
+            The last frame lies past the entry plane (see the module docstring).
+        entry: (3,) where the centre line crosses the entry plane (mm).
+        length: arc length (mm) of the centre line from the entry plane to the tip: the
+            catheter length inside the implant.
+        dwell_points: (m, 3) the channel's dwell points (mm), tip first.
+    """
+
+    ribbon: str
+    index: int
+    frames: np.ndarray
+    entry: np.ndarray
+    length: float
+    dwell_points: np.ndarray
+
+    @property
+    def points(self) -> np.ndarray:
+        """(M, 3) centre-line points (mm), tip first."""
+        return self.frames[:, :3, 3]
+
+    @property
+    def tip(self) -> np.ndarray:
+        """(3,) the tip, the far end of the dwell segment (mm)."""
+        return self.frames[0, :3, 3]
+
+    @property
+    def label(self) -> str:
+        """``ribbon[index]``, e.g. ``t2a[3]``."""
+        return f"{self.ribbon}[{self.index}]"
+
+
+def solved_pairs(problem: Problem, plan: Plan) -> list[tuple[RibbonSpec, RibbonPlan]]:
+    """The scenario ribbon of every solved plan ribbon, in the plan's order.
+
+    Raises:
+        InputError: naming the plan ribbon, when it is not a ribbon of the scenario or its
+            channels, width or thickness differ from the scenario's.
+    """
+    pairs = []
+    for i, ribbon in enumerate(plan.ribbons):
+        if ribbon.status != SOLVED:
+            continue
+        where = f"ribbons[{i}] ({ribbon.name})"
+        try:
+            spec = problem.ribbon(ribbon.name)
+        except KeyError:
+            raise InputError(where, f"is not a ribbon of scenario {problem.name!r}") from None
+        for name in ("channels", "width", "thickness", "dwell_length"):
+            if not np.isclose(getattr(ribbon, name), getattr(spec, name)):
+                raise InputError(
+                    f"{where}.{name}",
+                    f"is {getattr(ribbon, name):g}, the scenario's is {getattr(spec, name):g}",
+                )
+        pairs.append((spec, ribbon))
+    return pairs
+
+
+def ribbon_sweep(spec: RibbonSpec, ribbon: RibbonPlan, delta: float, spacing: float):
+    """Dense cross-section poses (M, 4, 4) of a solved ribbon, tip of the dwell segment first."""
+    return dense_sweep(spec, ribbon.poses, ribbon.steps(delta), spacing).poses
+
+
+def ribbon_channels(
+    spec: RibbonSpec,
+    ribbon: RibbonPlan,
+    delta: float,
+    entry: EntryRegion,
+    end_radius: float,
+    spacing: float = CENTRE_LINE_SPACING,
+) -> list[Channel]:
+    """The channels of one solved ribbon.
+
+    Args:
+        spec: the ribbon's scenario specification.
+        ribbon: the solved plan ribbon.
+        delta: the plan's control duration.
+        entry: the entry region.
+        end_radius: radius (mm) of the lumen's end cap; its rim is kept :data:`PAST_ENTRY`
+            beyond the entry plane.
+        spacing: largest distance between centre-line samples along a step (mm).
+
+    Raises:
+        InputError: when the ribbon's last tangent does not point out through the entry plane.
+    """
+    poses = ribbon_sweep(spec, ribbon, delta, spacing)
+    tangent = poses[-1, :3, 0]
+    cosine = float(tangent @ entry.normal)
+    if cosine < MIN_EXIT_COSINE:
+        raise InputError(
+            f"ribbon {ribbon.name}",
+            f"its last tangent makes {np.degrees(np.arccos(np.clip(cosine, -1, 1))):.1f} deg "
+            "with the entry normal: it does not leave through the entry face",
+        )
+    rim_drop = end_radius * np.sqrt(max(0.0, 1.0 - cosine**2))
+    points = dwell_points(spec).reshape(spec.channels, -1, 3)
+    channels = []
+    for k, offset in enumerate(spec.channel_offsets()):
+        frames = poses.copy()
+        frames[:, :3, 3] += offset * poses[:, :3, 2]
+        height = entry.plane_offset(frames[-1, :3, 3])
+        extension = frames[-1].copy()
+        extension[:3, 3] += (PAST_ENTRY + rim_drop - height) / cosine * tangent
+        frames = np.concatenate([frames, extension[None]])
+        crossing, length = _entry_crossing(frames[:, :3, 3], entry)
+        channels.append(Channel(spec.name, k, frames, crossing, length, points[k]))
+    return channels
+
+
+def plan_channels(
+    problem: Problem, plan: Plan, end_radius: float, spacing: float = CENTRE_LINE_SPACING
+) -> list[Channel]:
+    """Every channel of every solved ribbon of ``plan``, ribbon by ribbon (see
+    :func:`ribbon_channels`)."""
+    return [
+        channel
+        for spec, ribbon in solved_pairs(problem, plan)
+        for channel in ribbon_channels(spec, ribbon, plan.delta, problem.entry, end_radius, spacing)
+    ]
+
+
+def _entry_crossing(points: np.ndarray, entry: EntryRegion) -> tuple[np.ndarray, float]:
+    """Where the polyline (M, 3), which ends outside, last crosses the entry plane, and its
+    arc length (mm) from the first point to there."""
+    height = entry.plane_offset(points)
+    inside = np.flatnonzero(height <= 0)
+    last = int(inside[-1]) if len(inside) else 0
+    a, b = points[last], points[last + 1]
+    fraction = float(np.clip(-height[last] / (height[last + 1] - height[last]), 0.0, 1.0))
+    if height[last] > 0:  # the tip itself lies past the plane (an invalid plan)
+        fraction = 0.0
+    segment = np.linalg.norm(np.diff(points[: last + 2], axis=0), axis=1)
+    crossing = a + fraction * (b - a)
+    return crossing, float(segment[:last].sum() + fraction * segment[last])

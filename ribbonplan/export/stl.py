@@ -1,0 +1,216 @@
+"""Solids for printing and inspection: lumens, the implant with its channels, ribbon solids.
+
+A lumen is a closed tube swept along a channel's centre line (:mod:`.channels`): a regular
+polygon of :data:`LUMEN_SIDES` sides in every cross-section plane (spanned by the ribbon's
+normal and binormal), *circumscribing* the circle of the lumen diameter ``D``, so the printed
+hole is at least ``D`` wide everywhere. All lumens are united with manifold3d and subtracted
+from the implant. Wall thicknesses are measured with coal between the centre lines, minus the
+polygon's corner radius (so they are conservative). Lengths are millimetres.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import manifold3d
+import numpy as np
+import trimesh
+
+from ribbonplan.geometry.collision import (
+    ConvexPieces,
+    boundary_clearance,
+    min_distance_between,
+)
+from ribbonplan.geometry.entry import EntryRegion
+from ribbonplan.geometry.ribbon import piece_vertices
+from ribbonplan.geometry.shapes import from_manifold, to_manifold
+from ribbonplan.problem import Problem
+
+from .channels import Channel
+
+#: Sides of the lumen's cross-section polygon.
+LUMEN_SIDES = 24
+
+#: Least distance (mm) of a lumen ring's centre from the entry plane (see off_the_plane).
+PLANE_GAP = 0.05
+
+#: Side (mm) of the tiny square cross-section that turns a centre-line segment into a convex
+#: piece for coal's distance queries.
+_SEGMENT_WIDTH = 1e-4
+
+
+def corner_radius(diameter: float, sides: int = LUMEN_SIDES) -> float:
+    """Corner radius (mm) of the regular polygon whose inscribed circle has ``diameter``."""
+    return diameter / 2 / math.cos(math.pi / sides)
+
+
+def off_the_plane(frames: np.ndarray, entry: EntryRegion) -> np.ndarray:
+    """``frames`` (M, 4, 4) with every centre point within :data:`PLANE_GAP` mm of the entry
+    plane slid along its tangent to :data:`PLANE_GAP` inside it.
+
+    A ribbon's last pose lies exactly on the entry plane, so a lumen ring there would be
+    coplanar with the implant's entry face, and the boolean would cut zero-area slivers that
+    collapse when the STL is written in single precision. Sliding a sample along the tangent
+    by a fraction of a millimetre keeps it on the centre line to within ``kappa * gap**2``.
+    """
+    frames = frames.copy()
+    height = entry.plane_offset(frames[:, :3, 3])
+    for i in np.flatnonzero(np.abs(height) < PLANE_GAP):
+        tangent = frames[i, :3, 0]
+        frames[i, :3, 3] -= (PLANE_GAP + height[i]) / (tangent @ entry.normal) * tangent
+    return frames
+
+
+def lumen_mesh(
+    channel: Channel, diameter: float, entry: EntryRegion, sides: int = LUMEN_SIDES
+) -> trimesh.Trimesh:
+    """Closed tube (mm) of one channel: ``sides`` vertices per centre-line frame, capped ends.
+
+    Vertex ``sides * i + j`` is corner ``j`` of frame ``i``; the caps are fans about the first
+    and the last centre-line point (the last two vertices). Frames on the entry plane are
+    moved off it first (:func:`off_the_plane`).
+    """
+    frames = off_the_plane(channel.frames, entry)
+    angles = 2 * math.pi * np.arange(sides) / sides
+    ring = corner_radius(diameter, sides) * np.stack([np.cos(angles), np.sin(angles)], axis=1)
+    normal, binormal = frames[:, :3, 1], frames[:, :3, 2]
+    corners = (
+        frames[:, None, :3, 3]
+        + ring[None, :, 0, None] * normal[:, None]
+        + ring[None, :, 1, None] * binormal[:, None]
+    )  # (M, sides, 3)
+    count = len(frames)
+    j = np.arange(sides)
+    a = sides * np.arange(count - 1)[:, None] + j  # (M-1, sides)
+    b = a - j + (j + 1) % sides
+    sides_faces = np.concatenate(
+        [np.stack([a, b, b + sides], -1), np.stack([a, b + sides, a + sides], -1)]
+    ).reshape(-1, 3)
+    first, last = sides * count, sides * count + 1
+    caps = np.concatenate(
+        [
+            np.stack([np.full(sides, first), (j + 1) % sides, j], -1),
+            np.stack(
+                [
+                    np.full(sides, last),
+                    sides * (count - 1) + j,
+                    sides * (count - 1) + (j + 1) % sides,
+                ],
+                -1,
+            ),
+        ]
+    )
+    vertices = np.vstack([corners.reshape(-1, 3), frames[0, :3, 3], frames[-1, :3, 3]])
+    mesh = trimesh.Trimesh(vertices, np.vstack([sides_faces, caps]), process=False)
+    if mesh.volume < 0:
+        mesh.invert()
+    return mesh
+
+
+def united_lumens(
+    channels: list[Channel], diameter: float, entry: EntryRegion
+) -> manifold3d.Manifold:
+    """The union of every channel's lumen (lumens that touch or overlap merge)."""
+    solids = [to_manifold(lumen_mesh(channel, diameter, entry)) for channel in channels]
+    for channel, solid in zip(channels, solids, strict=True):
+        if solid.status() != manifold3d.Error.NoError:
+            raise RuntimeError(f"lumen of {channel.label} is not a manifold: {solid.status()}")
+    if not solids:
+        return manifold3d.Manifold()
+    return manifold3d.Manifold.batch_boolean(solids, manifold3d.OpType.Add)
+
+
+def implant_with_channels(implant: trimesh.Trimesh, lumens: manifold3d.Manifold) -> trimesh.Trimesh:
+    """The implant minus the lumens, a watertight mesh (mm).
+
+    Raises:
+        RuntimeError: if the boolean result is not watertight (a bug, not an input problem).
+    """
+    result = from_manifold(to_manifold(implant) - lumens)
+    if not result.is_watertight:
+        raise RuntimeError("the implant with its channels is not watertight")
+    return result
+
+
+def write_stl(mesh: trimesh.Trimesh, path: Path) -> None:
+    """Write ``mesh`` as binary STL (single precision) and check that the file, read back, is
+    still a watertight mesh.
+
+    Raises:
+        RuntimeError: if it is not (a bug, not an input problem).
+    """
+    mesh.export(path, file_type="stl")
+    if not trimesh.load_mesh(path, file_type="stl").is_watertight:
+        raise RuntimeError(f"{path.name} is not watertight once written")
+
+
+def ribbon_solids(solids: list[trimesh.Trimesh]) -> trimesh.Trimesh:
+    """The ribbons' closed tube meshes (mm) in one mesh (they are disjoint, so it stays
+    watertight)."""
+    return trimesh.util.concatenate(solids) if solids else trimesh.Trimesh()
+
+
+@dataclass(frozen=True)
+class Walls:
+    """The thinnest walls of the printed implant (mm; negative where lumens overlap or break
+    through).
+
+    Attributes:
+        between_lumens: least wall between two lumens inside the implant (inf with < 2).
+        between_where: the two channels of that wall, e.g. ``t2a[0] / t2a[1]``.
+        to_outside: least wall between a lumen and the implant's outer surface, the entry
+            opening excluded (inf with no channel).
+        outside_where: the channel of that wall.
+    """
+
+    between_lumens: float
+    between_where: str
+    to_outside: float
+    outside_where: str
+
+
+def _inside_pieces(channel: Channel, problem: Problem) -> ConvexPieces:
+    """Convex pieces of the centre-line segments of ``channel`` below the entry plane."""
+    frames = channel.frames
+    below = problem.entry.plane_offset(frames[:, :3, 3]) <= 0
+    keep = below[:-1] & below[1:]
+    vertices = piece_vertices(frames, _SEGMENT_WIDTH, _SEGMENT_WIDTH)[keep]
+    return ConvexPieces(vertices)
+
+
+def thinnest_walls(problem: Problem, channels: list[Channel], diameter: float) -> Walls:
+    """Thinnest walls between lumens and between a lumen and the outside (coal, exact on the
+    centre-line polylines): centre-line distance minus the lumen's corner radius per lumen.
+
+    The wall to the outside is measured to the boundary of ``problem.extended_implant``, the
+    implant extended through the entry opening, so the face the channels open through does not
+    count as a wall.
+    """
+    radius = corner_radius(diameter)
+    pieces = [_inside_pieces(channel, problem) for channel in channels]
+    between, between_where = math.inf, "-"
+    for i in range(len(channels) - 1):
+        others = ConvexPieces.concatenate(pieces[i + 1 :])
+        owners = np.repeat(np.arange(i + 1, len(channels)), [len(p) for p in pieces[i + 1 :]])
+        nearest = min_distance_between(pieces[i], others)
+        gap = float(nearest.distance[0]) - 2 * radius
+        if gap < between:
+            j = _owner_of(others, owners, nearest.point_on_other[0])
+            between, between_where = gap, f"{channels[i].label} / {channels[j].label}"
+    outside, outside_where = math.inf, "-"
+    everything = ConvexPieces.concatenate(pieces)
+    if len(everything):
+        owners = np.repeat(np.arange(len(channels)), [len(p) for p in pieces])
+        boundary = problem.extended_implant
+        clearance = boundary_clearance(everything, boundary, problem.wall).distance
+        worst = int(np.argmin(clearance))
+        outside = float(clearance[worst]) - radius
+        outside_where = channels[owners[worst]].label
+    return Walls(between, between_where, outside, outside_where)
+
+
+def _owner_of(pieces: ConvexPieces, owners: np.ndarray, point: np.ndarray) -> int:
+    """The owner of the piece nearest to ``point`` (mm)."""
+    return int(owners[int(pieces.kdtree.query(point)[1])])

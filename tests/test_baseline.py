@@ -1,0 +1,141 @@
+"""The single-channel baseline (Garg et al.): the derived scenario, and a plan of it that the
+verifier and the coverage measure take unchanged."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+import trimesh
+import yaml
+
+from ribbonplan.cli import main
+from ribbonplan.evaluation.baseline import (
+    PLANNING_MARGIN,
+    baseline_paths,
+    derive_single_channel,
+    plan_baseline,
+    run_baseline,
+    write_single_channel_scenario,
+)
+from ribbonplan.evaluation.coverage import coverage, dwell_points, tumour_points
+from ribbonplan.io.plan import write_plan
+from ribbonplan.io.scenario import load_scenario, resolve_scenario_path
+from ribbonplan.plan import SOLVED
+from ribbonplan.planning.rrt import entry_distance
+from ribbonplan.planning.validity import MAX_HULL_ERROR, SAFETY_MARGIN
+from ribbonplan.verify import verify_plan
+
+
+@pytest.fixture(scope="module")
+def fig8():
+    return load_scenario("implant-fig8")
+
+
+def test_derived_ribbons_sit_at_the_channels(fig8):
+    document = derive_single_channel(fig8)
+    ribbons = document["ribbons"]
+    assert len(ribbons) == sum(spec.channels for spec in fig8.ribbons) == 36
+    pitch, clearance = 2.5, 0.5
+    assert document["channel"] == {"pitch": pitch - clearance - PLANNING_MARGIN, "thickness": 2.5}
+    assert document["name"] == "implant-fig8-single"
+    for spec, raw in zip(fig8.ribbons, fig8.scenario.ribbons, strict=True):
+        group = [r for r in ribbons if r["name"].rsplit(".", 1)[0] == spec.name]
+        assert [r["name"] for r in group] == [f"{spec.name}.{k}" for k in range(6)]
+        binormal = spec.start[:3, 2]
+        for k, ribbon in enumerate(group):
+            offset = -(6 * pitch) / 2 + (k + 0.5) * pitch  # FORMATS.md, channel k
+            expected = spec.start[:3, 3] + offset * binormal
+            np.testing.assert_allclose(ribbon["start"]["position"], expected, atol=1e-12)
+            assert ribbon["start"]["tangent"] == list(raw.start.tangent)
+            assert ribbon["start"]["binormal"] == list(raw.start.binormal)
+            assert ribbon["channels"] == 1 and ribbon["dwell_length"] == spec.dwell_length
+    original = fig8.scenario.model_dump(mode="json", exclude_none=True)
+    for key in ("implant", "entry", "obstacles", "tumors", "clearance", "limits", "weights"):
+        assert document[key] == original[key]
+    assert fig8.scenario.ribbons[0].channels == 6  # the loaded scenario is left alone
+
+
+def test_derived_scenario_loads_with_the_same_dwell_points(fig8, tmp_path):
+    path = write_single_channel_scenario(fig8, tmp_path / "out")
+    assert path == tmp_path / "out" / "implant-fig8-single.yaml"
+    assert not [p for p in path.parent.iterdir() if p.name.startswith(".")]  # no temp file
+    single = load_scenario(path)
+    assert single.name == "implant-fig8-single" and len(single.ribbons) == 36
+    assert all(spec.channels == 1 for spec in single.ribbons)
+    assert single.ribbons[0].width == pytest.approx(2.5 - 0.5 - PLANNING_MARGIN)
+    before = np.vstack([dwell_points(spec) for spec in fig8.ribbons])
+    after = np.vstack([dwell_points(spec) for spec in single.ribbons])
+    np.testing.assert_allclose(after, before, atol=1e-12)
+    np.testing.assert_array_equal(tumour_points(single), tumour_points(fig8))
+
+
+def test_margin_zero_leaves_exactly_the_clearance(fig8):
+    document = derive_single_channel(fig8, margin=0.0)
+    assert document["channel"]["pitch"] == 2.0
+    with pytest.raises(ValueError, match="no room"):
+        derive_single_channel(fig8, margin=2.0)
+    # The RRT needs more than its own margin beyond the clearance to leave a start.
+    assert PLANNING_MARGIN > SAFETY_MARGIN + MAX_HULL_ERROR
+
+
+def test_mesh_paths_follow_the_output_folder(tmp_path):
+    source = tmp_path / "source"
+    (source / "meshes").mkdir(parents=True)
+    trimesh.creation.box(extents=[4, 4, 4]).apply_translation([20, 20, 50]).export(
+        source / "meshes" / "tumour.stl"
+    )
+    data = yaml.safe_load(resolve_scenario_path("multi-ribbon").read_text())
+    data["tumors"] = [{"union": [{"mesh": {"path": "meshes/tumour.stl"}}]}]
+    data["obstacles"] = [{"mesh": {"path": "meshes/tumour.stl"}}]
+    (source / "scenario.yaml").write_text(yaml.safe_dump(data))
+    problem = load_scenario(source / "scenario.yaml", channels=2)
+    path = write_single_channel_scenario(problem, tmp_path / "elsewhere" / "out")
+    written = yaml.safe_load(path.read_text())
+    assert written["obstacles"][0]["mesh"]["path"] == "../../source/meshes/tumour.stl"
+    single = load_scenario(path)
+    assert len(single.ribbons) == 6 and len(single.obstacles) == 1
+    np.testing.assert_array_equal(tumour_points(single), tumour_points(problem))
+    absolute = derive_single_channel(problem)["tumors"][0]["union"][0]["mesh"]["path"]
+    assert absolute == str((source / "meshes" / "tumour.stl").resolve())
+
+
+def test_plan_baseline_needs_single_channels(fig8):
+    with pytest.raises(ValueError, match="single-channel"):
+        plan_baseline(fig8)
+
+
+@pytest.mark.parametrize("order", ["farthest", "nearest"])
+def test_planning_order_follows_the_distance_to_the_entry(fig8, tmp_path, order):
+    single = load_scenario(write_single_channel_scenario(fig8, tmp_path))
+    planned = plan_baseline(single, order=order, max_iterations=1)
+    distance = {
+        spec.name: float(entry_distance(single.entry, spec.start[:3, 3])) for spec in single.ribbons
+    }
+    along = [distance[name] for name in planned.rrt.order]
+    assert along == sorted(along, reverse=order == "farthest")
+    assert planned.plan.extra["stages"]["rrt"]["order"] == list(planned.rrt.order)
+
+
+def test_baseline_plan_is_valid_and_measurable(tmp_path, capsys):
+    problem = load_scenario("implant-fig8", channels=2)
+    run = run_baseline(problem, tmp_path, order="farthest", seed=0, time_limit=5.0)
+    assert (run.scenario_path, run.plan_path) == baseline_paths(problem, tmp_path)
+    assert run.plan.status == SOLVED, [(r.name, r.status) for r in run.rrt.ribbons]
+    assert len(run.plan.ribbons) == 12
+    assert verify_plan(run.problem, run.plan).valid
+    result = coverage(run.problem, run.plan)
+    # Two channels per group, 3 dwell points each at dwell length 15 (t2*, t3*), 2 at 10 (t1*).
+    assert result.dwell_points == 4 * 2 * 3 + 2 * 2 * 2
+    assert result.tumour_points == len(tumour_points(problem))
+    assert 0 < result.fraction(21.0)[0] <= 1
+    # The files work with the commands unchanged.
+    write_plan(run.plan, run.plan_path)
+    assert main(["verify", str(run.scenario_path), str(run.plan_path)]) == 0
+    capsys.readouterr()
+    command = ["coverage", str(run.scenario_path), str(run.plan_path), "--eps", "21", "--json"]
+    assert main(command) == 0
+    report = json.loads(capsys.readouterr().out)
+    assert report["dwell_points"] == result.dwell_points
+    assert report["coverage"][0]["fraction"] == pytest.approx(result.fraction(21.0)[0])

@@ -1,0 +1,547 @@
+"""Stage 1, the sequential RRT: its distance, draws, geometry checks and end-to-end plans.
+
+Every end-to-end run is bounded by iterations, not time, so it is the same on any machine.
+Lengths are millimetres, angles radians.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+
+import coal
+import numpy as np
+import pytest
+
+from ribbonplan.geometry.collision import ConvexPieces, mesh_solid
+from ribbonplan.geometry.ribbon import dwell_vertices, piece_vertices
+from ribbonplan.io.plan import plan_to_json
+from ribbonplan.io.scenario import builtin_scenarios, load_scenario
+from ribbonplan.io.schema import Limits
+from ribbonplan.kinematics import arc_points, integrate, pose_from_frame, propagate
+from ribbonplan.plan import FAILED
+from ribbonplan.planning import rrt as rrt_module
+from ribbonplan.planning import status
+from ribbonplan.planning.rrt import (
+    RRTSettings,
+    entry_distance,
+    plan_rrt,
+    planning_order,
+    reachability_distance,
+    twist_lead,
+)
+from ribbonplan.planning.sampling import (
+    Footprints,
+    TargetSampler,
+    arc_point,
+    sample_controls,
+    twist_towards,
+)
+from ribbonplan.planning.validity import (
+    MAX_HULL_ERROR,
+    SAFETY_MARGIN,
+    ImplantDepthBound,
+    PieceChecker,
+    corner_radius,
+    edge_subdivision,
+    edge_vertices,
+    entry_fraction,
+    entry_ok,
+    hull_error,
+    path_pieces,
+)
+from ribbonplan.problem import RibbonSpec
+from ribbonplan.verify import verify_plan
+
+KAPPA = 0.1  # 1/mm: the tightest radius is 10 mm
+LIMITS = Limits(
+    max_step=2.0,
+    max_curvature=KAPPA,
+    max_torsion=0.05,
+    max_total_curvature=3.0,
+    max_total_torsion=2.0,
+)
+
+#: Seeds and iteration budgets of the end-to-end runs (narrow-passage: a seed that passes the
+#: slot early; about 9 seeds in 10 pass within 10 s, see benchmarks/rrt.py).
+END_TO_END = {
+    "no-obstacle": (0, 2_000),
+    "two-walls": (0, 20_000),
+    "multi-ribbon": (0, 5_000),
+    "implant-fig8": (0, 20_000),
+    "narrow-passage": (8, 20_000),
+    "homotopy": (0, 20_000),
+}
+
+
+@pytest.fixture(scope="module")
+def problems():
+    cache = {}
+
+    def get(name: str, channels: int | None = None):
+        if (name, channels) not in cache:
+            cache[name, channels] = load_scenario(name, channels=channels)
+        return cache[name, channels]
+
+    return get
+
+
+def reach(point, turn_left=math.inf):
+    """Reachability distance from a node at the origin heading along +x."""
+    positions, tangents = np.zeros((1, 3)), np.array([[1.0, 0.0, 0.0]])
+    return reachability_distance(positions, tangents, np.asarray(point, float), KAPPA, turn_left)[0]
+
+
+def bounded(seed: int, iterations: int, **changes) -> RRTSettings:
+    """Settings bounded by iterations only (deterministic on any machine)."""
+    return RRTSettings(seed=seed, max_iterations=iterations, time_limit=math.inf, **changes)
+
+
+# ----------------------------------------------------------------------------- distance
+
+
+def test_straight_ahead_is_the_euclidean_distance():
+    assert reach([7.0, 0.0, 0.0]) == pytest.approx(7.0)
+    assert reach([0.0, 0.0, 0.0]) == 0.0
+
+
+def test_quarter_turn_on_the_tightest_circle():
+    # The circle of radius 10 tangent to +x at the origin passes through (10, 10, 0) after a
+    # quarter turn, in any plane containing the tangent.
+    assert reach([10.0, 10.0, 0.0]) == pytest.approx(math.pi / 2 / KAPPA)
+    assert reach([10.0, 0.0, -10.0]) == pytest.approx(math.pi / 2 / KAPPA)
+
+
+def test_a_gentle_arc_is_longer_than_its_chord():
+    point = np.array([20.0, 3.0, 0.0])
+    radius = point @ point / (2 * 3.0)
+    assert reach(point) == pytest.approx(2 * radius * math.asin(np.linalg.norm(point) / 2 / radius))
+
+
+def test_points_needing_a_tighter_turn_are_unreachable():
+    assert math.isinf(reach([1.0, 5.0, 0.0]))  # radius 2.6 mm
+    assert math.isinf(reach([0.0, 19.9, 0.0]))  # radius 9.95 mm, just too tight
+
+
+def test_behind_is_infinite_straight_back_and_the_long_arc_beside():
+    assert math.isinf(reach([-5.0, 0.0, 0.0]))
+    # Beside and behind: the long arc (more than half a turn) of radius >= 10 mm.
+    point = np.array([-5.0, 30.0, 0.0])
+    phi = math.atan2(30.0, -5.0)
+    distance = float(np.linalg.norm(point))
+    assert reach(point) == pytest.approx(distance * phi / math.sin(phi))
+    assert reach(point) > distance
+
+
+def test_the_curvature_budget_limits_the_turn():
+    assert math.isfinite(reach([10.0, 10.0, 0.0], turn_left=math.pi / 2 + 1e-9))
+    assert math.isinf(reach([10.0, 10.0, 0.0], turn_left=1.0))
+    assert math.isinf(reach([-5.0, 30.0, 0.0], turn_left=math.pi))  # the long arc turns > pi
+
+
+def test_distance_is_vectorised_over_nodes():
+    positions = np.array([[0.0, 0.0, 0.0], [0.0, 0.0, 0.0], [5.0, 0.0, 0.0]])
+    tangents = np.array([[1.0, 0.0, 0.0], [-1.0, 0.0, 0.0], [1.0, 0.0, 0.0]])
+    got = reachability_distance(positions, tangents, np.array([7.0, 0.0, 0.0]), KAPPA)
+    np.testing.assert_allclose(got, [7.0, np.inf, 2.0])
+
+
+def test_twist_lead_is_the_twist_at_full_torsion():
+    lead = twist_lead(np.array([0.0, 3.0, 3.0, 0.1]), np.array([5.0, 0.0, 3.0, 0.1]), 0.05, 1.0)
+    np.testing.assert_allclose(lead, [math.pi / 2 / 0.05, 0.0, math.pi / 4 / 0.05, 0.0])
+
+
+def random_tree(size: int, seed: int = 0) -> rrt_module._Tree:
+    rng = np.random.default_rng(seed)
+    start = pose_from_frame([0.0, 0.0, 80.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0])
+    tree = rrt_module._Tree(start, capacity=8)
+    for _ in range(size - 1):
+        parent = int(rng.integers(tree.size))
+        step = np.array([2.0, rng.uniform(-0.2, 0.2), rng.uniform(-0.1, 0.1)])
+        tree.add(parent, step, propagate(tree.poses[parent], step))
+    return tree
+
+
+@pytest.mark.parametrize("twist_tolerance", [None, 2.0])
+def test_prefiltered_nearest_node_is_the_exact_one(monkeypatch, twist_tolerance):
+    tree = random_tree(3000)
+    tree.domain[::7] = 25.0  # some dynamic domains (squared radii)
+    points = np.random.default_rng(1).uniform([-30, -30, 0], [30, 30, 100], (300, 3))
+    monkeypatch.setattr(rrt_module, "PREFILTER_MIN_NODES", 10**9)
+    exact = [rrt_module._Nearest(tree, LIMITS, twist_tolerance)(p) for p in points]
+    monkeypatch.setattr(rrt_module, "PREFILTER_MIN_NODES", 100)
+    monkeypatch.setattr(rrt_module, "PREFILTER_BACKOFF", 0)
+    filtered = [rrt_module._Nearest(tree, LIMITS, twist_tolerance)(p) for p in points]
+    assert filtered == exact
+    assert any(node is not None for node in exact)
+
+
+def test_tree_arrays_grow_by_doubling():
+    tree = random_tree(20)
+    assert tree.size == 20 and len(tree.parent) == 32
+    steps, poses = tree.path(19)
+    np.testing.assert_allclose(integrate(poses[0], steps), poses, atol=1e-12)
+    np.testing.assert_allclose(tree.curvature[19], np.abs(steps[:, 1]).sum())
+
+
+# ----------------------------------------------------------------------------- draws
+
+
+def test_sampled_controls_obey_every_bound():
+    rng = np.random.default_rng(0)
+    steps = sample_controls(rng, 20_000, 2.0, LIMITS, curvature_left=0.05, torsion_left=1.0)
+    assert steps.shape == (20_000, 3)
+    np.testing.assert_array_equal(steps[:, 0], 2.0)
+    assert np.all(np.abs(steps[:, 1]) <= 0.05)  # the total left binds
+    assert np.all(np.abs(steps[:, 2]) <= 0.05 * 2.0)
+    assert np.abs(steps[:, 2]).max() > 0.099  # the bound is reached, not just respected
+    assert 0.2 < np.mean(steps[:, 1] == 0.0) < 0.3  # ZERO_PROBABILITY of straight steps
+
+
+def test_sampled_twist_steers_within_its_bound():
+    rng = np.random.default_rng(1)
+    steps = sample_controls(rng, 4000, 2.0, LIMITS, 3.0, 0.03, twist_to_target=1.2)
+    assert np.all(np.abs(steps[:, 2]) <= 0.03)
+    assert np.mean(steps[:, 2] == 0.03) > 0.4
+
+
+def test_twist_towards_points_the_normal_at_the_target():
+    pose = pose_from_frame([0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0])  # n = +y
+    assert twist_towards(pose, np.array([10.0, -3.0, 0.0])) == pytest.approx(0.0)
+    assert abs(twist_towards(pose, np.array([10.0, 0.0, 3.0]))) == pytest.approx(math.pi / 2)
+    # Twisting by w turns n into n cos w + b sin w: +pi/4 points n (or -n) at y = z.
+    assert twist_towards(pose, np.array([10.0, -1.0, -1.0])) == pytest.approx(math.pi / 4)
+    assert twist_towards(pose, np.array([10.0, 1.0, 1.0]), previous=0.01) == pytest.approx(
+        math.pi / 4
+    )
+    # The longer way round when it keeps the sign of the previous twist (hysteresis).
+    assert twist_towards(pose, np.array([10.0, 1.0, 1.0]), previous=-0.01) == pytest.approx(
+        -3 * math.pi / 4
+    )
+    assert twist_towards(pose, np.array([10.0, 0.0, 0.0])) is None
+
+
+def test_arc_point_follows_the_reachability_arc():
+    pose = pose_from_frame([0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0])
+    target = np.array([10.0, 10.0, 0.0])  # a quarter turn on the radius-10 circle
+    aim = arc_point(pose, target, 2.0, KAPPA)
+    np.testing.assert_allclose(aim, [10 * math.sin(0.2), 10 * (1 - math.cos(0.2)), 0.0])
+    np.testing.assert_allclose(arc_point(pose, np.array([30.0, 0, 0]), 2.0, KAPPA), [2, 0, 0])
+    assert arc_point(pose, np.array([1.0, 0.5, 0.0]), 2.0, KAPPA) is None  # too sharp
+    assert arc_point(pose, np.array([-3.0, 0.0, 0.0]), 2.0, KAPPA) is None
+
+
+def test_targets_lie_in_the_free_volume_or_the_entry_region(problems):
+    problem = problems("two-walls")
+    sampler = TargetSampler(problem, np.random.default_rng(0), 0.05, 2.0, 1.8, Footprints())
+    draws = [sampler.next() for _ in range(3000)]
+    points = np.array([p for p, _ in draws])
+    entry = np.array([goal for _, goal in draws])
+    assert 0.03 < entry.mean() < 0.07
+    free = points[~entry]
+    assert problem.implant.mesh.contains(free).all()
+    for obstacle in problem.obstacles:
+        assert not obstacle.mesh.contains(free).any()
+    offset = problem.entry.plane_offset(points[entry])
+    assert np.all((offset >= 0) & (offset <= 2.0))
+    assert np.all(problem.entry.inside_margin(points[entry]) >= 1.8 - 1e-9)
+
+
+def test_footprints_mark_points_inside_a_planned_ribbon(problems):
+    spec = problems("no-obstacle").ribbons[0]
+    poses = integrate(spec.start, np.tile([2.0, 0.0, 0.0], (10, 1)))
+    footprints = Footprints()
+    footprints.add(poses, spec.width, spec.thickness, 0.5)
+    inside = poses[4, :3, 3] + 3.0 * poses[4, :3, 2]  # 3 mm along the 7.5 mm width
+    outside = poses[4, :3, 3] + 3.0 * poses[4, :3, 1]  # 3 mm along the 2.5 mm thickness
+    assert footprints.occupied(np.stack([inside, outside])).tolist() == [True, False]
+
+
+# ----------------------------------------------------------------------------- geometry
+
+
+def distance_to_hull(point: np.ndarray, vertices: np.ndarray) -> float:
+    """Exact distance (mm) from a point to the hull of (8, 3) vertices (0 inside)."""
+    result = coal.DistanceResult()
+    request = coal.DistanceRequest()
+    return coal.distance(
+        coal.Sphere(1e-9),
+        coal.Transform3s(np.eye(3), point),
+        ConvexPieces(vertices[None]).convexes[0],
+        coal.Transform3s(),
+        request,
+        result,
+    )
+
+
+@pytest.mark.parametrize("step", [[2.0, 0.2, 0.0], [2.0, 0.2, 0.1], [2.0, -0.05, 0.1]])
+def test_sub_piece_hulls_hold_the_swept_volume_within_the_hull_error(step):
+    width, thickness = 15.0, 2.5  # six channels
+    step = np.array(step)
+    pose = pose_from_frame([0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0])
+    radius = corner_radius(width, thickness)
+    counts, errors = edge_subdivision(step[None], radius)
+    assert errors[0] <= MAX_HULL_ERROR
+    vertices = edge_vertices(pose, step, int(counts[0]), width, thickness)
+    # Corners of dense cross-sections along the step, each against its own sub-piece.
+    fractions = np.linspace(0.0, 1.0, 41)
+    corners = piece_vertices(arc_points(pose, step, fractions), width, thickness)[:, :4]
+    piece = np.minimum((fractions[:-1] * counts[0]).astype(int), counts[0] - 1)
+    worst = max(
+        distance_to_hull(corner, vertices[p])
+        for p, rect in zip(piece, corners, strict=True)
+        for corner in rect
+    )
+    assert worst <= errors[0] + 1e-9
+    unsplit = hull_error(step, 1, radius)[0]
+    assert unsplit > MAX_HULL_ERROR or counts[0] == 1
+
+
+def test_implant_depth_bound_never_exceeds_the_wall_distance(problems):
+    problem = problems("implant-fig8")
+    bound = ImplantDepthBound(problem.scenario.implant, problem.implant.mesh)
+    wall = mesh_solid(problem.extended_implant)
+    rng = np.random.default_rng(3)
+    centres = rng.uniform([-20, -20, 3], [20, 20, 90], (300, 3))
+    tangents = rng.normal(size=(300, 3))
+    binormals = np.cross(tangents, rng.normal(size=(300, 3)))
+    starts = pose_from_frame(centres, tangents, binormals)
+    step = np.array([2.0, 0.15, 0.02])
+    vertices = np.stack(
+        [piece_vertices(np.stack([s, propagate(s, step)]), 7.5, 2.5)[0] for s in starts]
+    )
+    lower = bound.lower_bound(vertices)
+    request, result = coal.DistanceRequest(), coal.DistanceResult()
+    pieces = ConvexPieces(vertices)
+    for i in np.flatnonzero(lower > 0):
+        result.clear()
+        exact = coal.distance(
+            wall.geometry, wall.transform, pieces.convexes[i], coal.Transform3s(), request, result
+        )
+        assert lower[i] <= exact + 1e-9
+    assert (lower > 0).sum() > 100
+
+
+def test_dwell_boxes_and_earlier_ribbons_are_obstacles(problems):
+    problem = problems("multi-ribbon")
+    checker = PieceChecker(problem)
+    for i, spec in enumerate(problem.ribbons):
+        checker.fixed.add(dwell_vertices(spec)[None], 0.0, i)
+    second = problem.ribbons[1]
+    # A piece overlapping ribbon r2's start cross-section is in collision for r1 and r3 but
+    # not for r2 itself (its own dwell segment is adjacent, not an obstacle).
+    piece = piece_vertices(np.stack([second.start, propagate(second.start, [2.0, 0, 0])]),
+                           second.width, second.thickness)  # fmt: skip
+    assert not checker.free(piece, np.zeros(1), owner=0)
+    assert checker.free(piece, np.zeros(1), owner=1)
+    assert not checker.free(piece, np.zeros(1), owner=2)
+    # Once r2's path is fixed, its swept pieces are obstacles for the others.
+    steps = np.tile([2.0, 0.0, 0.0], (30, 1))
+    poses = integrate(second.start, steps)
+    vertices, errors = path_pieces(poses, steps, second.width, second.thickness)
+    checker.fixed.add(vertices, errors, 1)
+    middle = piece_vertices(poses[15:17], second.width, second.thickness)
+    assert not checker.free(middle, np.zeros(1), owner=0)
+    assert checker.free(middle, np.zeros(1), owner=1)
+    # A piece beside it, clear by more than the clearance and margin, is free.
+    offset = poses[15:17].copy()
+    offset[:, :3, 3] += (second.width + problem.clearance + SAFETY_MARGIN + 0.05) * offset[:, :3, 2]
+    assert checker.free(piece_vertices(offset, second.width, second.thickness), np.zeros(1), 0)
+
+
+def test_goal_step_ends_exactly_on_the_entry_plane(problems):
+    entry = problems("implant-fig8").entry
+    rng = np.random.default_rng(5)
+    count = 200
+    starts = pose_from_frame(
+        np.column_stack([rng.uniform(-10, 10, (count, 2)), rng.uniform(0.05, 1.5, count)]),
+        np.column_stack([rng.uniform(-0.5, 0.5, (count, 2)), -np.ones(count)]),
+        np.column_stack([rng.normal(size=(count, 2)), np.zeros(count)]),
+    )
+    steps = np.column_stack(
+        [np.full(count, 2.0), rng.uniform(-0.2, 0.2, count), rng.uniform(-0.1, 0.1, count)]
+    )
+    crossing = entry.plane_offset(propagate(starts, steps)[:, :3, 3]) > 0
+    fraction = entry_fraction(starts[crossing], steps[crossing], entry)
+    ends = propagate(starts[crossing], fraction[:, None] * steps[crossing])
+    assert crossing.sum() > 150
+    assert np.all((fraction > 0) & (fraction <= 1))
+    np.testing.assert_array_less(np.abs(entry.plane_offset(ends[:, :3, 3])), 1e-9)
+
+
+def test_entry_rule_needs_the_cross_section_inside_and_the_tangent_out(problems):
+    problem = problems("implant-fig8")
+    entry, spec = problem.entry, problem.ribbons[0]
+    down = pose_from_frame([0.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0])
+    assert entry_ok(down, spec.width, spec.thickness, entry, 0.52)
+    edge = down.copy()
+    edge[:3, 3] = [23.0, 0.0, 0.0]
+    assert not entry_ok(edge, spec.width, spec.thickness, entry, 0.52)
+    up = pose_from_frame([0.0, 0.0, 0.0], [0.0, 0.3, 1.0], [0.0, 1.0, -0.3])
+    assert not entry_ok(up, spec.width, spec.thickness, entry, 0.52)
+
+
+# ----------------------------------------------------------------------------- settings
+
+
+@pytest.mark.parametrize(
+    "changes",
+    [
+        {"seed": -1},
+        {"seed": 1.5},
+        {"time_limit": 0},
+        {"max_iterations": 0},
+        {"controls_per_extension": 0},
+        {"goal_bias": 1.5},
+        {"step_length": 0.0},
+        {"step_length": math.inf},
+        {"order": "random"},
+        {"attempts": 0},
+    ],
+)
+def test_bad_settings_are_value_errors(changes):
+    with pytest.raises(ValueError, match=next(iter(changes))):
+        RRTSettings(**changes)
+
+
+def test_step_length_above_max_step_is_a_value_error(problems):
+    with pytest.raises(ValueError, match="max_step"):
+        plan_rrt(problems("no-obstacle"), RRTSettings(step_length=3.0))
+
+
+def test_planning_orders_by_distance_to_the_entry(problems):
+    problem = problems("implant-fig8")
+    starts = np.stack([r.start[:3, 3] for r in problem.ribbons])
+    distance = entry_distance(problem.entry, starts)
+    farthest = planning_order(problem, "farthest")
+    assert list(distance[list(farthest)]) == sorted(distance, reverse=True)
+    assert planning_order(problem, "nearest") == tuple(np.argsort(distance, kind="stable"))
+    assert planning_order(problem, "given") == tuple(range(6))
+
+
+# ----------------------------------------------------------------------------- end to end
+
+
+@pytest.mark.parametrize("name", builtin_scenarios())
+def test_every_builtin_scenario_is_solved_and_verified(problems, name):
+    problem = problems(name, 2 if name == "implant-fig8" else None)
+    seed, iterations = END_TO_END[name]
+    result = plan_rrt(problem, bounded(seed, iterations))
+    assert [r.status for r in result.ribbons] == [status.SOLVED] * len(problem.ribbons)
+    plan = result.to_plan(problem)
+    report = verify_plan(problem, plan)
+    assert report.valid, report.violations[:3]
+    for ribbon in result.ribbons:
+        np.testing.assert_allclose(integrate(ribbon.poses[0], ribbon.steps), ribbon.poses)
+        assert abs(problem.entry.plane_offset(ribbon.poses[-1, :3, 3])) < 1e-9
+        assert ribbon.collision_queries > 0 and ribbon.tree_size >= len(ribbon.steps)
+
+
+def test_six_channel_implant_is_solved_and_verified(problems):
+    problem = problems("implant-fig8")
+    result = plan_rrt(problem, bounded(0, 20_000))
+    assert result.solved
+    assert verify_plan(problem, result.to_plan(problem)).valid
+
+
+def test_same_seed_same_plan_other_seed_other_plan(problems):
+    problem = problems("multi-ribbon")
+    first, second, other = (plan_rrt(problem, bounded(seed, 5_000)) for seed in (3, 3, 4))
+    text = [plan_to_json(result.to_plan(problem)) for result in (first, second, other)]
+    assert text[0] == text[1]
+    assert text[0] != text[2]
+
+
+def test_time_limit_only_cuts_a_run_short(problems):
+    problem = problems("no-obstacle")
+    unlimited = plan_rrt(problem, bounded(2, 2_000))
+    limited = plan_rrt(problem, RRTSettings(seed=2, max_iterations=2_000, time_limit=60.0))
+    np.testing.assert_array_equal(unlimited.ribbons[0].steps, limited.ribbons[0].steps)
+
+
+def test_unsolved_ribbon_is_a_status_and_a_failed_plan_ribbon(problems):
+    problem = problems("two-walls")
+    result = plan_rrt(problem, bounded(0, 5))
+    ribbon = result.ribbons[0]
+    assert ribbon.status == status.MAX_ITERATIONS and not result.solved
+    assert ribbon.steps.shape == (0, 3) and ribbon.poses.shape == (0, 4, 4)
+    plan = result.to_plan(problem)
+    assert plan.status == "failed" and plan.ribbons[0].status == FAILED
+    assert plan.ribbons[0].reason.startswith("max_iterations")
+    assert verify_plan(problem, plan).valid  # nothing solved, nothing to break
+
+
+def test_timeout_is_a_status(problems):
+    result = plan_rrt(problems("two-walls"), RRTSettings(time_limit=1e-9))
+    assert result.ribbons[0].status == status.TIMEOUT
+    assert status.TIMEOUT in status.DESCRIPTIONS
+
+
+def test_start_in_collision_is_invalid_start(problems):
+    problem = problems("two-walls")
+    spec = problem.ribbons[0]
+    start = spec.start.copy()
+    start[:3, 3] = [-13.0, 0.0, 60.0]  # its dwell segment (z 60..70) crosses the upper wall
+    broken = replace(problem, ribbons=(replace(spec, start=start),))
+    result = plan_rrt(broken, bounded(0, 100))
+    assert result.ribbons[0].status == status.INVALID_START
+    assert result.ribbons[0].iterations == 0
+    assert "dwell segment" in result.to_plan(broken).ribbons[0].reason
+
+
+def test_progress_reports_every_hundred_iterations_and_at_the_end(problems):
+    problem = problems("two-walls")
+    calls: list[tuple[str, int, int]] = []
+    result = plan_rrt(problem, bounded(0, 250), progress=lambda *args: calls.append(args))
+    assert [c[1] for c in calls] == [100, 200, 250]
+    assert calls[-1] == ("r1", 250, result.ribbons[0].tree_size)
+
+
+def test_failed_ribbons_stay_failed_and_the_rest_are_planned(problems):
+    problem = problems("multi-ribbon")
+    spec = problem.ribbons[0]
+    broken = replace(problem, ribbons=(replace(spec, dwell_length=200.0), *problem.ribbons[1:]))
+    result = plan_rrt(broken, bounded(0, 5_000))
+    assert [r.status for r in result.ribbons] == [status.INVALID_START, "solved", "solved"]
+    plan = result.to_plan(broken)
+    assert plan.status == "partial"
+
+
+def test_results_must_match_the_problem_they_are_planned_for(problems):
+    problem = problems("no-obstacle")
+    result = plan_rrt(problem, bounded(0, 10))
+    other = replace(problem, ribbons=(RibbonSpec("other", 3, 7.5, 2.5, np.eye(4), 0.0),))
+    with pytest.raises(ValueError, match="ribbons"):
+        result.to_plan(other)
+
+
+def test_a_blocked_ribbon_is_planned_first_in_the_next_attempt(problems, monkeypatch):
+    """Ribbon 1 is made to fail whenever a ribbon was solved before it (as if blocked)."""
+    problem = problems("multi-ribbon")
+    run = rrt_module._RibbonPlanner.run
+
+    def blocked_run(self):
+        blocked = self.index == 1 and len(self.shared.footprints.poses) > 0
+        result = run(self)
+        if blocked:
+            return replace(result, status=status.MAX_ITERATIONS, reason="blocked")
+        return result
+
+    monkeypatch.setattr(rrt_module._RibbonPlanner, "run", blocked_run)
+    names = [spec.name for spec in problem.ribbons]
+    retried = plan_rrt(problem, bounded(0, 5_000, attempts=3))
+    assert retried.solved and retried.attempts == 2
+    assert retried.order == (names[1], names[0], names[2])
+    assert retried.to_plan(problem).extra["stages"]["rrt"]["attempts"] == 2
+    assert verify_plan(problem, retried.to_plan(problem)).valid
+    once = plan_rrt(problem, bounded(0, 5_000, attempts=1))
+    assert once.attempts == 1 and [r.solved for r in once.ribbons] == [True, False, True]
+
+
+def test_a_ribbon_failing_first_or_with_an_invalid_start_is_not_retried(problems):
+    problem = problems("multi-ribbon")
+    spec = problem.ribbons[0]
+    broken = replace(problem, ribbons=(replace(spec, dwell_length=200.0), *problem.ribbons[1:]))
+    result = plan_rrt(broken, bounded(0, 5_000, attempts=3))
+    assert result.attempts == 1
+    assert plan_rrt(problems("two-walls"), bounded(0, 5, attempts=3)).attempts == 1
