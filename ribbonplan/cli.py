@@ -6,9 +6,9 @@ Exit codes (every command):
        field and the problem)
     2  bad usage (unknown option, missing argument)
     3  ``verify`` and ``export``: the plan breaks at least one rule (``export`` writes nothing)
-    4  ``plan``: not every ribbon was solved (the plan is still written, with the failed
-       ribbons marked ``failed`` and their reasons); ``export``: the plan has unsolved
-       ribbons (the solved ones are exported)
+    4  ``plan`` and ``baseline``: not every ribbon was solved (the plan is still written,
+       with the failed ribbons marked ``failed`` and their reasons); ``export``: the plan
+       has unsolved ribbons (the solved ones are exported)
 """
 
 from __future__ import annotations
@@ -30,9 +30,11 @@ from rich.table import Table
 
 from ribbonplan import __version__
 from ribbonplan.errors import InputError, RibbonplanError
+from ribbonplan.evaluation.baseline import BASELINE_ORDERS, run_baseline
 from ribbonplan.evaluation.coverage import coverage
-from ribbonplan.export import DEFAULT_LUMEN, ExportReport, export_plan, write_atomically
+from ribbonplan.export import DEFAULT_LUMEN, ExportReport, export_plan
 from ribbonplan.export.view import ribbon_views, write_html, write_png
+from ribbonplan.io.files import write_atomically
 from ribbonplan.io.plan import read_plan, write_plan
 from ribbonplan.io.scenario import builtin_scenarios, load_scenario
 from ribbonplan.plan import FAILED, SOLVED, Plan
@@ -129,6 +131,15 @@ def build_parser() -> argparse.ArgumentParser:
     )
     view.add_argument("--png", metavar="F", help="static picture to write")
     view.set_defaults(run=run_view)
+
+    baseline = commands.add_parser(
+        "baseline",
+        parents=[common],
+        help="plan every channel as its own one-channel ribbon (Garg et al.'s single channels)",
+    )
+    _scenario_arguments(baseline)
+    _baseline_arguments(baseline)
+    baseline.set_defaults(run=run_baseline_command)
     return parser
 
 
@@ -184,8 +195,44 @@ def _plan_arguments(parser: argparse.ArgumentParser) -> None:
         f"{defaults.order})",
     )
     parser.add_argument(
+        "--attempts",
+        type=int,
+        default=defaults.attempts,
+        metavar="N",
+        help="times the RRT may plan the sequence again, ribbons that failed after others "
+        f"were solved first (prioritised re-planning; default {defaults.attempts})",
+    )
+    _quiet_argument(parser)
+
+
+def _quiet_argument(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
         "-q", "--quiet", action="store_true", help="no progress display and no summary table"
     )
+
+
+def _baseline_arguments(parser: argparse.ArgumentParser) -> None:
+    defaults = RRTSettings()
+    parser.add_argument(
+        "--out", required=True, metavar="DIR", help="folder for the derived scenario and plan"
+    )
+    parser.add_argument(
+        "--order",
+        choices=BASELINE_ORDERS,
+        default="farthest",
+        help="plan the channels farthest from the entry first, or nearest first (default farthest)",
+    )
+    parser.add_argument(
+        "--seed", type=int, default=defaults.seed, help=f"random seed (default {defaults.seed})"
+    )
+    parser.add_argument(
+        "--time-limit",
+        type=float,
+        default=defaults.time_limit,
+        metavar="S",
+        help=f"RRT time budget per channel in seconds (default {defaults.time_limit:g})",
+    )
+    _quiet_argument(parser)
 
 
 def _scenario_arguments(parser: argparse.ArgumentParser) -> None:
@@ -305,6 +352,7 @@ def run_plan(args: argparse.Namespace) -> int:
             time_limit=args.time_limit,
             max_iterations=args.max_iterations,
             order=args.order,
+            attempts=args.attempts,
         )
     except ValueError as error:
         raise InputError("options", str(error)) from error
@@ -333,6 +381,33 @@ def run_plan(args: argparse.Namespace) -> int:
     print_plan_summary(plan, console)
     console.print("; ".join(stages), markup=False, highlight=False)
     console.print(f"plan written to {args.out} ({plan.status})", markup=False, highlight=False)
+    return EXIT_OK if plan.status == SOLVED else EXIT_NOT_SOLVED
+
+
+def run_baseline_command(args: argparse.Namespace) -> int:
+    """``ribbonplan baseline SCENARIO --out DIR``: derive the single-channel scenario, plan
+    it with the RRT in the chosen order, write both (``DIR/<name>-single.yaml``/``.json``)."""
+    problem = load_scenario(args.scenario, channels=args.channels)
+    console = Console(stderr=True, quiet=args.quiet)
+    show_progress = not args.quiet and console.is_terminal
+    with _planner_progress(problem, console, enabled=show_progress) as progress:
+        try:
+            run = run_baseline(
+                problem, args.out, order=args.order, seed=args.seed,
+                time_limit=args.time_limit, progress=progress,
+            )  # fmt: skip
+        except ValueError as error:
+            raise InputError("options", str(error)) from error
+    plan = verified_plan(run.problem, run.plan)
+    write_plan(plan, run.plan_path)
+    print_plan_summary(plan, console)
+    solved = sum(ribbon.status == SOLVED for ribbon in plan.ribbons)
+    console.print(
+        f"RRT {run.rrt.time:.2f} s: {solved} of {len(plan.ribbons)} channels solved; "
+        f"scenario written to {run.scenario_path}, plan to {run.plan_path} ({plan.status})",
+        markup=False,
+        highlight=False,
+    )
     return EXIT_OK if plan.status == SOLVED else EXIT_NOT_SOLVED
 
 

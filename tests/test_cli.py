@@ -104,3 +104,26 @@ def test_failed_plan_run_leaves_earlier_output(tmp_path):
     assert result.returncode == 1 and out.read_text() == "earlier"
     bad = run("plan", "no-obstacle", "--out", str(out), "--time-limit", "-1")
     assert bad.returncode == 1 and "time" in bad.stderr and out.read_text() == "earlier"
+
+
+def test_plan_attempts_must_be_positive(tmp_path):
+    result = run("plan", "no-obstacle", "--out", str(tmp_path / "p.json"), "--attempts", "0")
+    assert result.returncode == 1 and "attempts" in result.stderr
+    assert len(result.stderr.strip().splitlines()) == 1
+
+
+def test_baseline_writes_a_scenario_and_plan_that_verify_and_coverage_read(tmp_path):
+    result = run("baseline", "multi-ribbon", "--channels", "2", "--out", str(tmp_path), "-q")
+    assert result.returncode == 0, result.stderr
+    scenario = tmp_path / "multi-ribbon-single.yaml"
+    plan = tmp_path / "multi-ribbon-single.json"
+    names = [ribbon["name"] for ribbon in yaml.safe_load(scenario.read_text())["ribbons"]]
+    assert names == ["r1.0", "r1.1", "r2.0", "r2.1", "r3.0", "r3.1"]
+    assert run("verify", str(scenario), str(plan)).returncode == 0
+    covered = run("coverage", str(scenario), str(plan), "--json")
+    assert covered.returncode == 0 and json.loads(covered.stdout)["dwell_points"] == 12
+
+
+def test_baseline_rejects_an_unknown_order(tmp_path):
+    result = run("baseline", "multi-ribbon", "--out", str(tmp_path), "--order", "given")
+    assert result.returncode == 2

@@ -248,11 +248,21 @@ def _faces(mesh: trimesh.Trimesh) -> np.ndarray:
     return np.asarray(mesh.vertices)[np.asarray(mesh.faces)]
 
 
-def write_png(problem: Problem, plan: Plan, path: Path, views=None, dpi: int = 150) -> Path:
-    """Write a static picture of the plan (matplotlib, Agg) to ``path``.
+def draw_plan(axes, problem: Problem, plan: Plan, views=None, title: str | None = None):
+    """Draw the plan into the matplotlib 3D ``axes`` (``projection="3d"``); returns the
+    :class:`RibbonView` list drawn.
 
-    Every face goes into one Poly3DCollection, so that matplotlib sorts the translucent
-    implant's faces and the ribbons' faces together by depth.
+    Draws the implant (translucent), obstacles, tumours and every solved ribbon's solid, all
+    faces in one Poly3DCollection so that matplotlib sorts the translucent implant's faces and
+    the ribbons' faces together by depth, then the dwell points on top, a legend of the
+    ribbons, axes in mm at equal scale and the viewpoint of ``view.png``.
+
+    Args:
+        axes: a 3D Axes (``figure.add_subplot(projection="3d")``).
+        problem: the scenario.
+        plan: the plan; its unsolved ribbons are left out.
+        views: the plan's :func:`ribbon_views`, if already built.
+        title: the axes' title; none when ``None``.
     """
     views = ribbon_views(problem, plan) if views is None else views
     parts = [(decimated(problem.implant.mesh, PNG_MAX_FACES), IMPLANT_COLOUR, 0.12)]
@@ -263,8 +273,6 @@ def write_png(problem: Problem, plan: Plan, path: Path, views=None, dpi: int = 1
     colours = np.concatenate(
         [np.tile(to_rgba(colour, alpha), (len(mesh.faces), 1)) for mesh, colour, alpha in parts]
     )
-    figure = Figure(figsize=(8, 7))
-    axes = figure.add_subplot(projection="3d")
     axes.add_collection3d(
         Poly3DCollection(
             polygons,
@@ -288,6 +296,17 @@ def write_png(problem: Problem, plan: Plan, path: Path, views=None, dpi: int = 1
     handles = [Line2D([], [], color=v.colour, lw=6, label=v.name) for v in views]
     if handles:
         axes.legend(handles=handles, loc="upper left", fontsize=8)
+    if title is not None:
+        axes.set_title(title, fontsize=9)
+    return views
+
+
+def write_png(problem: Problem, plan: Plan, path: Path, views=None, dpi: int = 150) -> Path:
+    """Write a static picture of the plan (matplotlib, Agg) to ``path``: :func:`draw_plan`
+    in one 3D Axes, titled with the plan's totals (:func:`plan_title`)."""
+    figure = Figure(figsize=(8, 7))
+    axes = figure.add_subplot(projection="3d")
+    views = draw_plan(axes, problem, plan, views)
     figure.suptitle(plan_title(problem, plan, views).replace("; ", "\n"), fontsize=10)
     figure.savefig(path, dpi=dpi, format="png")
     return path
