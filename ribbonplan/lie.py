@@ -73,24 +73,33 @@ def _angle(t2: Array) -> tuple[Array, Array]:
     return small, np.sqrt(np.where(small, 1.0, t2))
 
 
+_SIN_OVER = (1.0, -1 / 6, 1 / 120, -1 / 5040, 1 / 362880)
+
+
 def _sin_over(t2: Array) -> Array:
     """sin(theta) / theta."""
     small, t = _angle(t2)
-    series = _series(t2, (1.0, -1 / 6, 1 / 120, -1 / 5040, 1 / 362880))
+    series = _series(t2, _SIN_OVER)
     return np.where(small, series, np.sin(t) / t)
+
+
+_ONE_MINUS_COS_OVER = (1 / 2, -1 / 24, 1 / 720, -1 / 40320, 1 / 3628800)
 
 
 def _one_minus_cos_over(t2: Array) -> Array:
     """(1 - cos(theta)) / theta**2, computed as 2 sin^2(theta/2) / theta**2."""
     small, t = _angle(t2)
-    series = _series(t2, (1 / 2, -1 / 24, 1 / 720, -1 / 40320, 1 / 3628800))
+    series = _series(t2, _ONE_MINUS_COS_OVER)
     return np.where(small, series, 2.0 * np.sin(0.5 * t) ** 2 / (t * t))
+
+
+_MINUS_SIN_OVER = (1 / 6, -1 / 120, 1 / 5040, -1 / 362880, 1 / 39916800)
 
 
 def _minus_sin_over(t2: Array) -> Array:
     """(theta - sin(theta)) / theta**3."""
     small, t = _angle(t2)
-    series = _series(t2, (1 / 6, -1 / 120, 1 / 5040, -1 / 362880, 1 / 39916800))
+    series = _series(t2, _MINUS_SIN_OVER)
     return np.where(small, series, (t - np.sin(t)) / t**3)
 
 
@@ -138,7 +147,16 @@ def rodrigues_coefficients(angle_squared: ArrayLike) -> tuple[Array, Array, Arra
         theta in rad (Taylor series below :data:`SMALL_ANGLE`).
     """
     t2 = _as_array(angle_squared)
-    return _sin_over(t2), _one_minus_cos_over(t2), _minus_sin_over(t2)
+    small, t = _angle(t2)
+    sin_t = np.sin(t)
+    a = sin_t / t
+    b = 2.0 * np.sin(0.5 * t) ** 2 / (t * t)
+    c = (t - sin_t) / (t * t * t)
+    if np.any(small):  # one angle computation and one sine for all three (a hot path)
+        a = np.where(small, _series(t2, _SIN_OVER), a)
+        b = np.where(small, _series(t2, _ONE_MINUS_COS_OVER), b)
+        c = np.where(small, _series(t2, _MINUS_SIN_OVER), c)
+    return a, b, c
 
 
 def _as_array(a: ArrayLike) -> Array:

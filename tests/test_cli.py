@@ -89,12 +89,13 @@ def test_plan_quiet_prints_nothing(tmp_path):
 
 def test_plan_with_unsolved_ribbon_exits_4_and_keeps_the_others(tmp_path):
     out = tmp_path / "p.json"
-    result = run("plan", "multi-ribbon", "--out", str(out), "--max-iterations", "3")
+    args = ("--out", str(out), "--max-iterations", "2", "--stage", "rrt")
+    result = run("plan", "implant-fig8", *args)
     assert result.returncode == 4, result.stderr
     plan = json.loads(out.read_text())
-    assert plan["status"] in ("partial", "failed")
+    assert plan["status"] == "partial"
     assert all(r["status"] == "solved" or r["reason"] for r in plan["ribbons"])
-    assert run("verify", "multi-ribbon", str(out)).returncode == 0
+    assert run("verify", "implant-fig8", str(out)).returncode == 0
 
 
 def test_failed_plan_run_leaves_earlier_output(tmp_path):

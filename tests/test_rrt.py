@@ -63,7 +63,7 @@ LIMITS = Limits(
 )
 
 #: Seeds and iteration budgets of the end-to-end runs (narrow-passage: a seed that passes the
-#: slot early; about 9 seeds in 10 pass within 10 s, see benchmarks/rrt.py).
+#: slot early; every seed of 0..29 passes within 20,000 iterations, see benchmarks/rrt.py).
 END_TO_END = {
     "no-obstacle": (0, 2_000),
     "two-walls": (0, 20_000),
@@ -245,6 +245,19 @@ def test_targets_lie_in_the_free_volume_or_the_entry_region(problems):
     offset = problem.entry.plane_offset(points[entry])
     assert np.all((offset >= 0) & (offset <= 2.0))
     assert np.all(problem.entry.inside_margin(points[entry]) >= 1.8 - 1e-9)
+
+
+def test_bridge_targets_lie_in_the_slot_between_the_obstacles(problems):
+    problem = problems("narrow-passage")  # slabs x < 6 and x > 12 at z 30..34 mm
+    sampler = TargetSampler(problem, np.random.default_rng(1), 0.05, 2.0, 1.8, Footprints())
+    bridges = sampler.bridge_points()
+    assert len(bridges) > 5
+    assert np.all((bridges[:, 0] > 6) & (bridges[:, 0] < 12))
+    assert np.all((bridges[:, 2] > 30) & (bridges[:, 2] < 34))
+    assert sampler.free(bridges).all()
+    single = problems("homotopy")  # one convex obstacle: no bridges
+    other = TargetSampler(single, np.random.default_rng(1), 0.05, 2.0, 1.8, Footprints())
+    assert len(other.bridge_points()) == 0
 
 
 def test_footprints_mark_points_inside_a_planned_ribbon(problems):

@@ -21,9 +21,12 @@ Additions to the paper's algorithm, each measured with ``benchmarks/rrt.py``:
   best of :data:`GOAL_CANDIDATES` draws, aimed at straight) until the goal or a collision.
   A free-space target that no node can reach makes the iteration a goal iteration (ribbons
   that start facing the entry, with the implant behind them, then need few iterations).
-* Dynamic domains: a node whose extension failed, or whose straight continuation for
-  :data:`LOOKAHEAD` mm is blocked, only serves targets within :data:`DOMAIN_RADIUS`.
+* Dynamic domains: a node whose extension failed, or (for nodes grown towards free-space
+  targets) whose straight continuation for :data:`LOOKAHEAD` mm is blocked, only serves
+  targets within :data:`DOMAIN_RADIUS`.
 * The twist lead in the distance, above.
+* Bridge targets: some free-space targets are midpoints between two obstacles
+  (:mod:`.sampling`), which marks narrow passages such as the slot of narrow-passage.
 * Restarts: a tree that has not reached the goal after :data:`RESTART_ITERATIONS`
   iterations (then twice as many, and so on) is dropped and grown anew.
 * Prioritised re-planning: a ribbon that fails after others were solved (which may block
@@ -110,7 +113,8 @@ GOAL_CANDIDATES = 8
 DOMAIN_RADIUS = 5.0
 #: A new node whose straight continuation for this long (mm) is not clear gets the restricted
 #: domain at once: nodes facing a wall then stop serving far targets (which they cannot reach)
-#: before they fail, so that far targets go to nodes with room ahead.
+#: before they fail, so that far targets go to nodes with room ahead. (Nodes grown towards
+#: the entry region skip the check: it halves the queries on implant-fig8.)
 LOOKAHEAD = 10.0
 #: Whether the nearest-node search counts the straight run a node needs to twist its normal
 #: towards the target (:func:`twist_lead`); the paper's distance (False) ignores torsion.
@@ -119,7 +123,7 @@ TWIST_AWARE = True
 TWIST_TOLERANCE = 2.0
 #: Iterations after which a tree that has not reached the goal is grown anew (then twice as
 #: many, and so on); 0 never restarts.
-RESTART_ITERATIONS = 5000
+RESTART_ITERATIONS = 1500
 #: Trees with at least this many nodes use a k-d tree prefilter in the nearest-node search.
 PREFILTER_MIN_NODES = 2048
 #: Euclidean neighbours the prefilter evaluates first to bound the reachability distance.
@@ -751,10 +755,11 @@ class _RibbonPlanner:
         elif self._pieces_free(np.concatenate([pose[None], along[:, best]]),
                                hull_error(step, count, self.radius)[0]):  # fmt: skip
             child = tree.add(node, step, end)
-            if not self._edge_free(end, self._ahead, propagate(end, self._ahead)):
+            if not toward_entry and not self._clear_ahead(end):
                 tree.domain[child] = DOMAIN_RADIUS**2
             return child
-        tree.domain[node] = min(tree.domain[node], DOMAIN_RADIUS**2)
+        if node != 0:  # a restricted root could freeze a tree hemmed in at its start
+            tree.domain[node] = min(tree.domain[node], DOMAIN_RADIUS**2)
         return None
 
     def _pieces_free(self, poses: np.ndarray, error: float) -> bool:
@@ -763,6 +768,10 @@ class _RibbonPlanner:
         self.queries += 1
         vertices = piece_vertices(poses, self.spec.width, self.spec.thickness)
         return self.shared.checker.free(vertices, np.full(len(vertices), error), self.index)
+
+    def _clear_ahead(self, pose: np.ndarray) -> bool:
+        """Whether the straight run of :data:`LOOKAHEAD` mm from ``pose`` (4, 4) is clear."""
+        return self._edge_free(pose, self._ahead, propagate(pose, self._ahead))
 
     def _edge_free(self, pose: np.ndarray, step: np.ndarray, end: np.ndarray) -> bool:
         """Whether the edge ``step`` (3,) from ``pose`` to ``end`` (4, 4) keeps its clearance."""

@@ -33,8 +33,14 @@ __all__ = [
 
 # Tuning constants of the draws (measured on the built-in scenarios, see benchmarks/rrt.py).
 
-#: Candidate target points drawn per batch (before rejection).
+#: Candidate target points drawn per batch (before rejection); the first batch of a tree is
+#: smaller, and each next one twice as large up to BATCH (short runs test fewer points).
 BATCH = 1024
+FIRST_BATCH = 128
+#: Bridge-test pairs drawn per full batch (one end uniform in an obstacle's bounding box), and the
+#: standard deviation (mm) of the other end's offset; see ``TargetSampler.bridge_points``.
+BRIDGE_PAIRS = 16384
+BRIDGE_SCALE = 5.0
 #: Batches drawn in a row without a single free point before free targets are given up.
 MAX_EMPTY_BATCHES = 20
 #: Probability that a sampled turn or twist is exactly zero. Uniform draws alone spend about
@@ -285,6 +291,7 @@ class TargetSampler:
         self._coins = np.zeros(0)
         self._used = [0, 0, 0]  # free, entry, coins
         self._free_exhausted = False
+        self._batch = FIRST_BATCH
 
     def next(self) -> tuple[np.ndarray, bool]:
         """One target point (3,) in mm, and whether it was drawn from the entry region."""
@@ -312,22 +319,51 @@ class TargetSampler:
     def _refill(self) -> None:
         low, high = self.problem.implant.mesh.bounds
         for _ in range(MAX_EMPTY_BATCHES):
-            points = self.rng.uniform(low, high, size=(BATCH, 3))
-            points = points[self.free(points)]
+            points = self.rng.uniform(low, high, size=(self._batch, 3))
+            pairs = BRIDGE_PAIRS * self._batch // BATCH
+            self._batch = min(2 * self._batch, BATCH)
+            points, bridges = points[self.free(points)], self.bridge_points(pairs)
+            if len(bridges):
+                points = self.rng.permutation(np.concatenate([points, bridges]))
             if len(points):
                 self._free, self._used[0] = points, 0
                 return
         self._free_exhausted = True
 
+    def bridge_points(self, pairs: int = BRIDGE_PAIRS) -> np.ndarray:
+        """Bridge-test targets (m, 3) in mm: midpoints of point pairs whose ends both lie in
+        obstacles while the midpoint is free, from ``pairs`` pairs (one end uniform in an
+        obstacle's bounding box). They mark narrow passages between obstacles, which uniform
+        targets rarely hit."""
+        boxes = [shape.mesh.bounds for shape in self.problem.obstacles]
+        if not boxes or pairs == 0:
+            return np.zeros((0, 3))
+        volumes = np.array([np.prod(high - low) for low, high in boxes])
+        which = self.rng.choice(len(boxes), size=pairs, p=volumes / volumes.sum())
+        low, high = np.stack([boxes[i] for i in which]).transpose(1, 0, 2)
+        first = self.rng.uniform(low, high)
+        second = first + self.rng.normal(scale=BRIDGE_SCALE, size=first.shape)
+        middle = (first + second) / 2
+        near = np.flatnonzero(self._in_obstacle(first) & self._in_obstacle(second))
+        keep = np.zeros(len(first), dtype=bool)
+        keep[near] = self.free(middle[near])
+        return middle[keep]
+
+    def _in_obstacle(self, points: np.ndarray) -> np.ndarray:
+        """(n,) whether points (n, 3) in mm lie in an obstacle."""
+        inside = np.zeros(len(points), dtype=bool)
+        for shape in self.problem.obstacles:
+            low, high = shape.mesh.bounds
+            near = ~inside & np.all((points >= low) & (points <= high), axis=1)
+            if near.any():
+                inside[near] = shape.mesh.contains(points[near])
+        return inside
+
     def free(self, points: np.ndarray) -> np.ndarray:
         """(n,) whether points (n, 3) in mm lie in the free implant volume (approximately
         outside the planned ribbons)."""
         keep = self.problem.implant.mesh.contains(points)
-        for shape in self.problem.obstacles:
-            low, high = shape.mesh.bounds
-            near = keep & np.all((points >= low) & (points <= high), axis=1)
-            if near.any():
-                keep[near] = ~shape.mesh.contains(points[near])
+        keep[keep] = ~self._in_obstacle(points[keep])
         near = np.flatnonzero(keep)
         keep[near] = ~self.footprints.occupied(points[near])
         return keep
