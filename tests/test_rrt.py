@@ -533,9 +533,9 @@ def test_a_blocked_ribbon_is_planned_first_in_the_next_attempt(problems, monkeyp
     problem = problems("multi-ribbon")
     run = rrt_module._RibbonPlanner.run
 
-    def blocked_run(self):
+    def blocked_run(self, max_iterations):
         blocked = self.index == 1 and len(self.shared.footprints.poses) > 0
-        result = run(self)
+        result = run(self, max_iterations)
         if blocked:
             return replace(result, status=status.MAX_ITERATIONS, reason="blocked")
         return result

@@ -124,6 +124,9 @@ TWIST_TOLERANCE = 2.0
 #: Iterations after which a tree that has not reached the goal is grown anew (then twice as
 #: many, and so on); 0 never restarts.
 RESTART_ITERATIONS = 1500
+#: Iterations after which a ribbon planned after a solved one gives up, in every attempt but
+#: the last (``RRTSettings.attempts``): blocked ribbons then reach the next attempt quickly.
+BLOCKED_ITERATIONS = 2000
 #: Trees with at least this many nodes use a k-d tree prefilter in the nearest-node search.
 PREFILTER_MIN_NODES = 2048
 #: Euclidean neighbours the prefilter evaluates first to bound the reachability distance.
@@ -160,7 +163,8 @@ class RRTSettings:
             after another was solved (which may block it), the sequence is planned again
             with fresh draws and the failed ribbons first (prioritised planning); the attempt
             with the most solved ribbons is returned. The time limit applies per ribbon and
-            attempt.
+            attempt; in every attempt but the last, a ribbon planned after a solved one gives
+            up after :data:`BLOCKED_ITERATIONS` iterations.
     """
 
     seed: int = 0
@@ -651,7 +655,7 @@ class _RibbonPlanner:
         self.restarts = 0
         self._ahead = np.array([LOOKAHEAD, 0.0, 0.0])
 
-    def run(self) -> RibbonResult:
+    def run(self, max_iterations: int) -> RibbonResult:
         """Grow the tree until the entry region is reached or a limit runs out."""
         started = time.perf_counter()
         settings = self.shared.settings
@@ -660,7 +664,7 @@ class _RibbonPlanner:
             return self._result(INVALID_START, reason, 0, started)
         status, iteration = MAX_ITERATIONS, 0
         length = next_restart = RESTART_ITERATIONS
-        for iteration in range(1, settings.max_iterations + 1):
+        for iteration in range(1, max_iterations + 1):
             if time.perf_counter() - started > settings.time_limit:
                 status, iteration = TIMEOUT, iteration - 1
                 break
@@ -853,7 +857,7 @@ def plan_rrt(
         )  # fmt: skip
         for i, spec in enumerate(problem.ribbons):
             shared.checker.fixed.add(dwell_vertices(spec)[None], 0.0, i)
-        results = {index: _RibbonPlanner(shared, index).run() for index in order}
+        results = _plan_sequence(shared, order, final=attempt == settings.attempts - 1)
         if best is None or _solved_count(results) > _solved_count(best[0]):
             best = results, order
         blocked = _blocked(results, order)
@@ -868,6 +872,19 @@ def plan_rrt(
         settings=settings,
         attempts=attempt + 1,
     )
+
+
+def _plan_sequence(shared: _Shared, order: tuple[int, ...], final: bool) -> dict[int, RibbonResult]:
+    """Plan the ribbons one after another in ``order``. Unless this is the ``final`` attempt,
+    a ribbon planned after a solved one gives up after :data:`BLOCKED_ITERATIONS` (it may be
+    blocked, and the next attempt plans it first)."""
+    results: dict[int, RibbonResult] = {}
+    limit = shared.settings.max_iterations
+    for index in order:
+        solved_before = any(result.solved for result in results.values())
+        cap = limit if final or not solved_before else min(limit, BLOCKED_ITERATIONS)
+        results[index] = _RibbonPlanner(shared, index).run(cap)
+    return results
 
 
 def _solved_count(results: dict[int, RibbonResult]) -> int:
