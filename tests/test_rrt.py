@@ -176,6 +176,29 @@ def test_prefiltered_nearest_node_is_the_exact_one(monkeypatch, twist_tolerance)
     assert any(node is not None for node in exact)
 
 
+@pytest.mark.parametrize("twist_tolerance", [None, 2.0])
+@pytest.mark.parametrize("prefilter_min_nodes", [100, 10**9])
+def test_best_of_many_points_is_the_best_single_search(
+    monkeypatch, twist_tolerance, prefilter_min_nodes
+):
+    tree = random_tree(500)
+    tree.domain[::5] = 25.0
+    monkeypatch.setattr(rrt_module, "PREFILTER_MIN_NODES", prefilter_min_nodes)
+    nearest = rrt_module._Nearest(tree, LIMITS, twist_tolerance)
+    rng = np.random.default_rng(2)
+    found = 0
+    for _ in range(50):
+        points = rng.uniform([-30, -30, 0], [30, 30, 100], (8, 3))
+        singles = [nearest.best(p) for p in points]
+        lengths = [length for _, length in singles]
+        point, node = nearest.best_of(points)
+        first = int(np.argmin(lengths))
+        np.testing.assert_array_equal(point, points[first])
+        assert node == singles[first][0]
+        found += node is not None
+    assert found > 10
+
+
 def test_tree_arrays_grow_by_doubling():
     tree = random_tree(20)
     assert tree.size == 20 and len(tree.parent) == 32

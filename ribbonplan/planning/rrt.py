@@ -106,6 +106,7 @@ PROGRESS_INTERVAL = 100
 #: Targets are followed for up to this many extensions in a row ("connect"); free-space
 #: targets until the tree is within one step of them.
 CONNECT_STEPS = 100
+
 #: Entry targets drawn per goal iteration; the one the tree reaches by the shortest arc is
 #: connected to (ribbons then land where they naturally head, not across the implant).
 GOAL_CANDIDATES = 8
@@ -564,6 +565,26 @@ class _Nearest:
         everything = self._distance(slice(0, size), point, chord)
         return _argmin(everything, np.arange(size))
 
+    def best_of(self, points: np.ndarray) -> tuple[np.ndarray, int | None]:
+        """Of ``points`` (P, 3), the one the tree reaches by the shortest distance (the first
+        on ties) and its nearest node (None if no node reaches any): small trees all at once,
+        large ones point by point through the prefilter."""
+        tree, size = self.tree, self.tree.size
+        if size >= PREFILTER_MIN_NODES:
+            found = [self.best(point) for point in points]
+            best = int(np.argmin([length for _, length in found]))
+            return points[best], found[best][0]
+        columns = points.T  # (3, P)
+        chord = tree.norms[:size, None] - 2.0 * (tree.axes[3, :size] @ columns)
+        chord += np.einsum("ip,ip->p", columns, columns)
+        np.maximum(chord, 0.0, out=chord)
+        reach = self._distance(slice(0, size), columns, chord)  # (N, P)
+        nearest = reach.min(axis=0)
+        best = int(np.argmin(nearest))
+        if not math.isfinite(nearest[best]):
+            return points[best], None
+        return points[best], int(np.argmin(reach[:, best]))
+
     def _neighbours(self, point: np.ndarray, size: int) -> np.ndarray:
         """The k-d tree's nearest nodes to ``point`` and every node added since its build."""
         if self._kd is None or size - self._built >= PREFILTER_REBUILD:
@@ -574,23 +595,27 @@ class _Nearest:
     def _distance(
         self, index: np.ndarray | slice, point: np.ndarray, chord: np.ndarray
     ) -> np.ndarray:
-        """Distances (mm) of the nodes at ``index`` whose squared chords are ``chord``."""
+        """Distances (mm) of the nodes at ``index`` whose squared chords are ``chord``: (n,) for
+        one ``point`` (3,), (n, P) for points (3, P) and chords (n, P)."""
         tree, limits = self.tree, self.limits
-        along = tree.axes[0, index] @ point - tree.dots[0, index]
+
+        def node(values: np.ndarray) -> np.ndarray:  # per-node values against the chords
+            return values if chord.ndim == 1 else values[:, None]
+
+        along = tree.axes[0, index] @ point - node(tree.dots[0, index])
         side_squared = np.maximum(chord - along * along, 0.0)
         squared, lead = chord, 0.0
         if self.twist_tolerance is not None:
-            across_n = tree.axes[1, index] @ point - tree.dots[1, index]
-            across_b = tree.axes[2, index] @ point - tree.dots[2, index]
+            across_n = tree.axes[1, index] @ point - node(tree.dots[1, index])
+            across_b = tree.axes[2, index] @ point - node(tree.dots[2, index])
             lead = twist_lead(across_n, across_b, limits.max_torsion, self.twist_tolerance)
-            lead[lead * limits.max_torsion > limits.max_total_torsion - tree.torsion[index]] = (
-                np.inf
-            )
+            torsion_left = limits.max_total_torsion - node(tree.torsion[index])
+            lead[lead * limits.max_torsion > torsion_left] = np.inf
             along = along - lead
             squared = along * along + side_squared
-        left = limits.max_total_curvature - tree.curvature[index]
+        left = limits.max_total_curvature - node(tree.curvature[index])
         reach = _arc_length(squared, along, side_squared, limits.max_curvature, left) + lead
-        reach[chord > tree.domain[index]] = np.inf
+        reach[chord > node(tree.domain[index])] = np.inf
         return reach
 
 
@@ -696,17 +721,16 @@ class _RibbonPlanner:
     def _iterate(self) -> _Solution | None:
         """One iteration: a target, its nearest node, one extension (or a connect)."""
         point, from_entry = self.sampler.next()
-        node, distance = self.nearest.best(point)
-        if not from_entry and node is not None:
-            return self._connect(node, point, toward_entry=False)
-        if not from_entry:  # no node reaches it: a goal iteration instead
-            point = self.sampler.entry_point()
-            node, distance = self.nearest.best(point)
-        for _ in range(GOAL_CANDIDATES - 1):
-            other = self.sampler.entry_point()
-            closer, length = self.nearest.best(other)
-            if length < distance:
-                point, node, distance = other, closer, length
+        if from_entry:
+            candidates = [point]
+        else:
+            node = self.nearest(point)
+            if node is not None:
+                return self._connect(node, point, toward_entry=False)
+            candidates = []  # no node reaches it: a goal iteration instead
+        while len(candidates) < GOAL_CANDIDATES:
+            candidates.append(self.sampler.entry_point())
+        point, node = self.nearest.best_of(np.array(candidates))
         return None if node is None else self._connect(node, point, toward_entry=True)
 
     def _connect(self, node: int, point: np.ndarray, toward_entry: bool) -> _Solution | None:
@@ -775,7 +799,9 @@ class _RibbonPlanner:
 
     def _clear_ahead(self, pose: np.ndarray) -> bool:
         """Whether the straight run of :data:`LOOKAHEAD` mm from ``pose`` (4, 4) is clear."""
-        return self._edge_free(pose, self._ahead, propagate(pose, self._ahead))
+        end = pose.copy()  # a straight step: the frame moves along its tangent
+        end[:3, 3] += LOOKAHEAD * pose[:3, 0]
+        return self._edge_free(pose, self._ahead, end)
 
     def _edge_free(self, pose: np.ndarray, step: np.ndarray, end: np.ndarray) -> bool:
         """Whether the edge ``step`` (3,) from ``pose`` to ``end`` (4, 4) keeps its clearance."""
