@@ -161,12 +161,15 @@ def path_pieces(
     Returns:
         ``vertices`` (P, 8, 3) in mm and ``errors`` (P,) their hull errors (mm).
     """
+    if len(steps) == 0:
+        return np.zeros((0, 8, 3)), np.zeros(0)
     counts, errors = edge_subdivision(steps, corner_radius(width, thickness))
-    parts = [
-        edge_vertices(pose, step, count, width, thickness, end)
-        for pose, step, count, end in zip(poses[:-1], steps, counts, poses[1:], strict=True)
-    ]
-    vertices = np.concatenate(parts) if parts else np.zeros((0, 8, 3))
+    # Sub-piece r of step t starts at the fraction j / counts[t] of it (j = 0 is poses[t]).
+    step_of = np.repeat(np.arange(len(steps)), counts)
+    first = np.repeat(np.cumsum(counts) - counts, counts)
+    fraction = (np.arange(len(step_of)) - first) / counts[step_of]
+    starts = propagate(poses[step_of], fraction[:, None] * steps[step_of])
+    vertices = piece_vertices(np.concatenate([starts, poses[-1:]]), width, thickness)
     return vertices, np.repeat(errors, counts)
 
 
