@@ -15,26 +15,25 @@ Runs on one core (BLAS threads 1, the process pinned to one CPU where the OS all
 
 from __future__ import annotations
 
+from one_core import pin_one_core  # first: one BLAS thread before numpy loads
+
+# isort: split
+import argparse
 import os
+import platform
+import sys
+import time
+from pathlib import Path
 
-for _variable in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
-    os.environ.setdefault(_variable, "1")
-
-import argparse  # noqa: E402
-import platform  # noqa: E402
-import sys  # noqa: E402
-import time  # noqa: E402
-from pathlib import Path  # noqa: E402
-
-import numpy as np  # noqa: E402
+import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from ribbonplan.io.scenario import builtin_scenarios, load_scenario  # noqa: E402
-from ribbonplan.planning.rrt import RRTResult, RRTSettings, plan_rrt  # noqa: E402
-from ribbonplan.planning.sqp import SQPResult, SQPSettings, optimize  # noqa: E402
-from ribbonplan.problem import Problem  # noqa: E402
-from ribbonplan.verify import verify_plan  # noqa: E402
+from ribbonplan.io.scenario import builtin_scenarios, load_scenario
+from ribbonplan.planning.rrt import RRTResult, RRTSettings, plan_rrt
+from ribbonplan.planning.sqp import SQPResult, SQPSettings, optimize
+from ribbonplan.problem import Problem
+from ribbonplan.verify import verify_plan
 
 #: The paper's Table I optimizer times (s) for 1..6 channels per ribbon on implant-fig8.
 PAPER_OPT_TIMES = (53.7, 81.9, 143.5, 247.3, 313.9, 397.1)
@@ -42,16 +41,6 @@ PAPER_OPT_TIMES = (53.7, 81.9, 143.5, 247.3, 313.9, 397.1)
 PAPER_RRT_TIMES = (0.6, 1.1, 3.5, 9.6, 16.7, 38.4)
 #: Target: RRT + optimization of implant-fig8 at 6 channels, on one core (s).
 TARGET_SECONDS = 20.0
-
-
-def pin_one_core() -> str:
-    """Pin the process to one CPU if the OS allows; a note saying which."""
-    try:
-        cpu = min(os.sched_getaffinity(0))
-        os.sched_setaffinity(0, {cpu})
-        return f"pinned to cpu {cpu}"
-    except (AttributeError, OSError):
-        return "not pinned"
 
 
 def totals(steps: np.ndarray) -> tuple[float, float]:
