@@ -113,7 +113,10 @@ def build_parser() -> argparse.ArgumentParser:
         "'none' skips it)",
     )
     parser.add_argument(
-        "--time-limit", type=float, default=10.0, help="seconds per ribbon (default 10)"
+        "--time-limit",
+        type=float,
+        default=RRTSettings().time_limit,
+        help=f"seconds per ribbon (default {RRTSettings().time_limit:g}, the planner's)",
     )
     return parser
 

@@ -30,7 +30,7 @@ from rich.table import Table
 
 from ribbonplan import __version__
 from ribbonplan.errors import InputError, RibbonplanError
-from ribbonplan.evaluation.baseline import BASELINE_ORDERS, run_baseline
+from ribbonplan.evaluation.baseline import BASELINE_ORDERS, BASELINE_TIME_LIMIT, run_baseline
 from ribbonplan.evaluation.coverage import coverage
 from ribbonplan.export import DEFAULT_LUMEN, ExportReport, export_plan
 from ribbonplan.export.view import ribbon_views, write_html, write_png
@@ -228,9 +228,9 @@ def _baseline_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--time-limit",
         type=float,
-        default=defaults.time_limit,
+        default=BASELINE_TIME_LIMIT,
         metavar="S",
-        help=f"RRT time budget per channel in seconds (default {defaults.time_limit:g})",
+        help=f"RRT time budget per channel in seconds (default {BASELINE_TIME_LIMIT:g})",
     )
     _quiet_argument(parser)
 

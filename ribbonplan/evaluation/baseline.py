@@ -43,6 +43,7 @@ from ribbonplan.problem import Problem
 
 __all__ = [
     "BASELINE_ORDERS",
+    "BASELINE_TIME_LIMIT",
     "PLANNING_MARGIN",
     "BaselinePlan",
     "BaselineRun",
@@ -61,6 +62,9 @@ SUFFIX = "-single"
 #: multi-ribbon and implant-fig8 with 2 and 3 channels, seeds 0 and 1: with 0.05 mm a third
 #: to a half of the channels fail, with 0.25 mm all are solved in about 2 s).
 PLANNING_MARGIN = 0.25
+#: RRT seconds per one-channel ribbon by default: less than the planner's own default, since
+#: blocked channels are an expected outcome here and each spends its whole budget.
+BASELINE_TIME_LIMIT = 10.0
 #: Planning orders of the baseline (the RRT's ``given`` is accepted too).
 BASELINE_ORDERS = ("farthest", "nearest")
 
@@ -203,7 +207,7 @@ def plan_baseline(
     problem: Problem,
     order: str = "farthest",
     seed: int = 0,
-    time_limit: float = 10.0,
+    time_limit: float = BASELINE_TIME_LIMIT,
     progress: Progress | None = None,
     max_iterations: int | None = None,
 ) -> BaselinePlan:
@@ -238,7 +242,7 @@ def run_baseline(
     out_dir: str | Path,
     order: str = "farthest",
     seed: int = 0,
-    time_limit: float = 10.0,
+    time_limit: float = BASELINE_TIME_LIMIT,
     progress: Progress | None = None,
     max_iterations: int | None = None,
     margin: float = PLANNING_MARGIN,

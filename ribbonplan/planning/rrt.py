@@ -169,7 +169,7 @@ class RRTSettings:
     """
 
     seed: int = 0
-    time_limit: float = 10.0
+    time_limit: float = 30.0
     max_iterations: int = 50_000
     controls_per_extension: int = 16
     goal_bias: float = 0.05
