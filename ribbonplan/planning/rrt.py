@@ -321,8 +321,11 @@ class RRTResult:
             _ribbon_plan(spec, result, delta)
             for spec, result in zip(problem.ribbons, self.ribbons, strict=True)
         )
-        stage = {"order": list(self.order), "seed": self.settings.seed, "attempts": self.attempts}
-        return Plan(problem.name, delta, ribbons, {"stages": {"rrt": stage}})
+        return Plan(problem.name, delta, ribbons, {"stages": {"rrt": self.stage_summary()}})
+
+    def stage_summary(self) -> dict[str, object]:
+        """The RRT's entry in a plan's ``extra["stages"]``: order, seed and attempts."""
+        return {"order": list(self.order), "seed": self.settings.seed, "attempts": self.attempts}
 
 
 def _ribbon_plan(spec: RibbonSpec, result: RibbonResult, delta: float) -> RibbonPlan:
@@ -619,7 +622,7 @@ class _Nearest:
         return reach
 
 
-def _distance(pose: np.ndarray, point: np.ndarray) -> float:
+def _gap(pose: np.ndarray, point: np.ndarray) -> float:
     """Euclidean distance (mm) from the position of ``pose`` (4, 4) to ``point`` (3,)."""
     return float(np.linalg.norm(pose[:3, 3] - point))
 
@@ -743,7 +746,7 @@ class _RibbonPlanner:
             if not isinstance(outcome, int):
                 return outcome
             node = outcome
-            if not toward_entry and _distance(self.tree.poses[node], point) < step_length:
+            if not toward_entry and _gap(self.tree.poses[node], point) < step_length:
                 return None
         return None
 

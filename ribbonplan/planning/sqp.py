@@ -1066,7 +1066,7 @@ def result_plan(problem: Problem, result: SQPResult, delta: float = 1.0) -> Plan
                                              ribbon.steps, delta, extra=extra))  # fmt: skip
     stages: dict = {}
     if rrt is not None:
-        stages["rrt"] = {"order": list(rrt.order), "seed": rrt.settings.seed}
+        stages["rrt"] = rrt.stage_summary()
     stages["sqp"] = {
         "mode": result.mode, "status": result.status, "valid": result.valid,
         "iterations": result.iterations, "converged": result.converged,
