@@ -32,7 +32,18 @@ from ribbonplan import __version__
 from ribbonplan.errors import InputError, RibbonplanError
 from ribbonplan.evaluation.baseline import BASELINE_ORDERS, BASELINE_TIME_LIMIT, run_baseline
 from ribbonplan.evaluation.coverage import coverage
-from ribbonplan.export import DEFAULT_LUMEN, ExportReport, export_plan
+from ribbonplan.export import (
+    CHANNELS_CSV,
+    CHANNELS_STL,
+    DEFAULT_LUMEN,
+    IMPLANT_STL,
+    RIBBONS_STL,
+    SLICER_DIR,
+    VIEW_HTML,
+    VIEW_PNG,
+    ExportReport,
+    export_plan,
+)
 from ribbonplan.export.view import ribbon_views, write_html, write_png
 from ribbonplan.io.files import write_atomically
 from ribbonplan.io.plan import read_plan, write_plan
@@ -360,7 +371,7 @@ def run_plan(args: argparse.Namespace) -> int:
     show_progress = not args.quiet and console.is_terminal
     rrt = None
     if args.init == "rrt" or args.stage == "rrt":
-        with _planner_progress(problem, console, enabled=show_progress) as progress:
+        with _planner_progress(console, enabled=show_progress) as progress:
             rrt = plan_rrt(problem, settings, progress=progress)
     stages = [f"RRT {rrt.time:.2f} s"] if rrt is not None else []
     if args.stage == "rrt":
@@ -390,7 +401,7 @@ def run_baseline_command(args: argparse.Namespace) -> int:
     problem = load_scenario(args.scenario, channels=args.channels)
     console = Console(stderr=True, quiet=args.quiet)
     show_progress = not args.quiet and console.is_terminal
-    with _planner_progress(problem, console, enabled=show_progress) as progress:
+    with _planner_progress(console, enabled=show_progress) as progress:
         try:
             run = run_baseline(
                 problem, args.out, order=args.order, seed=args.seed,
@@ -438,7 +449,7 @@ def verified_plan(problem: Problem, plan: Plan) -> Plan:
 
 
 @contextmanager
-def _planner_progress(problem: Problem, console: Console, enabled: bool):
+def _planner_progress(console: Console, enabled: bool):
     """A progress callback for the planner: one rich progress line per ribbon."""
     if not enabled:
         yield None
@@ -474,14 +485,14 @@ def print_plan_summary(plan: Plan, console: Console) -> None:
     ):
         table.add_column(column)
     for ribbon in plan.ribbons:
-        steps = ribbon.steps(plan.delta) if len(ribbon.controls) else np.zeros((0, 3))
+        totals = ribbon.totals(plan.delta)
         table.add_row(
             ribbon.name,
             ribbon.status,
-            str(len(steps)),
-            f"{steps[:, 0].sum():.2f}",
-            f"{np.abs(steps[:, 1]).sum():.4f}",
-            f"{np.abs(steps[:, 2]).sum():.4f}",
+            str(totals.steps),
+            f"{totals.length:.2f}",
+            f"{totals.total_curvature:.4f}",
+            f"{totals.total_torsion:.4f}",
             ribbon.reason or "",
         )
     console.print(table)
@@ -493,8 +504,8 @@ def run_coverage(args: argparse.Namespace) -> int:
         raise InputError("--eps", f"radii must be finite and non-negative, got {args.eps}")
     problem = load_scenario(args.scenario, channels=args.channels)
     result = coverage(problem, read_plan(args.plan))
-    fractions = result.fraction(np.asarray(args.eps))
     if args.json:
+        fractions = result.fraction(np.asarray(args.eps))
         print(
             json.dumps(
                 {
@@ -552,13 +563,13 @@ def print_export_report(report: ExportReport, console: Console) -> None:
     """The outputs, volumes and thinnest walls of an export, and its time."""
     walls = report.walls
     for what, name in (
-        ("implant to print", "implant_with_channels.stl"),
-        ("lumens", "channels.stl"),
-        ("ribbon solids", "ribbons.stl"),
-        ("3D Slicer markups", "slicer"),
-        ("channel table", "channels.csv"),
-        ("viewer", "view.html"),
-        ("picture", "view.png"),
+        ("implant to print", IMPLANT_STL),
+        ("lumens", CHANNELS_STL),
+        ("ribbon solids", RIBBONS_STL),
+        ("3D Slicer markups", SLICER_DIR),
+        ("channel table", CHANNELS_CSV),
+        ("viewer", VIEW_HTML),
+        ("picture", VIEW_PNG),
     ):
         console.print(
             f"{what + ':':19} {report.path(name)}", markup=False, highlight=False, soft_wrap=True

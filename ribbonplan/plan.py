@@ -6,7 +6,7 @@ Lengths are millimetres, angles radians. Read and write them with :mod:`ribbonpl
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -15,6 +15,15 @@ from ribbonplan.kinematics import controls_from_steps, steps_from_controls
 SOLVED = "solved"
 FAILED = "failed"
 PARTIAL = "partial"
+
+
+class RibbonTotals(NamedTuple):
+    """A ribbon's step count, length (mm) and total curvature and torsion (rad)."""
+
+    steps: int
+    length: float
+    total_curvature: float
+    total_torsion: float
 
 
 @dataclass(frozen=True)
@@ -49,6 +58,16 @@ class RibbonPlan:
     def steps(self, delta: float) -> np.ndarray:
         """(T, 3) per-step ``(s, k, w)``: length (mm), turn and twist angle (rad)."""
         return steps_from_controls(self.controls, delta)
+
+    def totals(self, delta: float) -> RibbonTotals:
+        """Steps, length (mm), total curvature and total torsion (rad); zeros when empty."""
+        steps = self.steps(delta) if len(self.controls) else np.zeros((0, 3))
+        return RibbonTotals(
+            steps=len(steps),
+            length=float(steps[:, 0].sum()),
+            total_curvature=float(np.abs(steps[:, 1]).sum()),
+            total_torsion=float(np.abs(steps[:, 2]).sum()),
+        )
 
     @classmethod
     def from_steps(

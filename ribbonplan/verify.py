@@ -404,15 +404,7 @@ def _report(
     obstacles: dict[str, float],
     between: dict[str, float],
 ) -> RibbonReport:
-    steps = ribbon.steps(delta) if len(ribbon.controls) else np.zeros((0, 3))
-    figures = dict(
-        name=ribbon.name,
-        status=ribbon.status,
-        steps=len(steps),
-        length=float(steps[:, 0].sum()),
-        total_curvature=float(np.abs(steps[:, 1]).sum()),
-        total_torsion=float(np.abs(steps[:, 2]).sum()),
-    )
+    figures = dict(name=ribbon.name, status=ribbon.status, **ribbon.totals(delta)._asdict())
     if sweep is None:
         return RibbonReport(**figures)
     ordered = sorted(sweep.violations, key=lambda v: (v.rule, -2 if v.step is None else v.step))

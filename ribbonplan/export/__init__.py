@@ -24,7 +24,7 @@ from pathlib import Path
 
 from ribbonplan.errors import InputError
 from ribbonplan.geometry.shapes import from_manifold
-from ribbonplan.io.files import staged_directory, write_atomically
+from ribbonplan.io.files import staged_directory
 from ribbonplan.plan import SOLVED, Plan
 from ribbonplan.problem import Problem
 
@@ -43,11 +43,17 @@ from .table import write_channel_table
 from .view import colour_rgb, ribbon_views, write_html, write_png
 
 __all__ = [
+    "CHANNELS_CSV",
+    "CHANNELS_STL",
     "DEFAULT_LUMEN",
+    "IMPLANT_STL",
     "PAST_ENTRY",
+    "RIBBONS_STL",
+    "SLICER_DIR",
+    "VIEW_HTML",
+    "VIEW_PNG",
     "ExportReport",
     "export_plan",
-    "write_atomically",
     "write_html",
     "write_png",
 ]

@@ -95,15 +95,15 @@ def ribbon_views(problem: Problem, plan: Plan) -> list[RibbonView]:
     colours = ribbon_colours([spec.name for spec in problem.ribbons])
     views = []
     for spec, ribbon in pairs:
-        steps = ribbon.steps(plan.delta)
+        totals = ribbon.totals(plan.delta)
         poses = ribbon_sweep(spec, ribbon, plan.delta, VIEW_SPACING)
         views.append(
             RibbonView(
                 name=spec.name,
                 channels=spec.channels,
-                length=float(np.abs(steps[:, 0]).sum()),
-                total_curvature=float(np.abs(steps[:, 1]).sum()),
-                total_torsion=float(np.abs(steps[:, 2]).sum()),
+                length=totals.length,
+                total_curvature=totals.total_curvature,
+                total_torsion=totals.total_torsion,
                 colour=colours[spec.name],
                 solid=tube_mesh(poses, spec.width, spec.thickness),
                 dwell_points=dwell_points(spec),
