@@ -53,6 +53,7 @@ matplotlib.use("Agg")
 
 import numpy as np
 from matplotlib.figure import Figure
+from paper_table import PAPER_OPT, PAPER_RRT
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
@@ -68,11 +69,6 @@ from ribbonplan.planning.sqp import OPTIMIZED, SQPResult, SQPSettings, optimize 
 from ribbonplan.problem import Problem  # noqa: E402
 from ribbonplan.verify import verify_plan  # noqa: E402
 
-#: The paper's Table I: RRT time (s, mean of ten runs) and optimization time (s) for 1..6
-#: channels per ribbon on the Fig. 8 implant, one 3.5 GHz Intel i7 core, C++ and Bullet.
-#: Table I gives no objective values.
-PAPER_RRT = {1: 0.6, 2: 1.1, 3: 3.5, 4: 9.6, 5: 16.7, 6: 38.4}
-PAPER_OPT = {1: 53.7, 2: 81.9, 3: 143.5, 4: 247.3, 5: 313.9, 6: 397.1}
 #: The paper's Sec. VII-B: coverage at eps = 21 mm of the ribbons (Fig. 8b) and of the single
 #: channels (Fig. 9a, three per group, 18 channels).
 PAPER_COVERAGE = {"ribbons": 1.00, "single": 0.54}

@@ -22,13 +22,12 @@ import sys
 from collections.abc import Sequence
 from dataclasses import dataclass
 
+from paper_table import PAPER_RRT
+
 from ribbonplan.io.scenario import builtin_scenarios, load_scenario
 from ribbonplan.planning import RRTSettings, plan_rrt
 from ribbonplan.problem import Problem
 from ribbonplan.verify import verify_plan
-
-#: The paper's RRT times (s) for 1..6 channels per ribbon on implant-fig8 (Table I).
-PAPER_TABLE_I = {1: 0.6, 2: 1.1, 3: 3.5, 4: 9.6, 5: 16.7, 6: 38.4}
 
 
 @dataclass(frozen=True)
@@ -78,7 +77,7 @@ def table_one(channels: Sequence[int], seeds: int, time_limit: float) -> None:
         ok = sum(run.success for run in runs)
         print(
             f"{count:8d} {f'{ok}/{seeds}':>8s} {statistics.mean(times):8.3f} "
-            f"{statistics.median(times):9.3f} {PAPER_TABLE_I.get(count, float('nan')):8.1f}",
+            f"{statistics.median(times):9.3f} {PAPER_RRT.get(count, float('nan')):8.1f}",
             flush=True,
         )
 

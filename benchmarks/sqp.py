@@ -26,6 +26,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from paper_table import PAPER_OPT, PAPER_RRT
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
@@ -35,10 +36,6 @@ from ribbonplan.planning.sqp import SQPResult, SQPSettings, optimize
 from ribbonplan.problem import Problem
 from ribbonplan.verify import verify_plan
 
-#: The paper's Table I optimizer times (s) for 1..6 channels per ribbon on implant-fig8.
-PAPER_OPT_TIMES = (53.7, 81.9, 143.5, 247.3, 313.9, 397.1)
-#: The paper's Table I RRT times (s), averaged over ten seeds.
-PAPER_RRT_TIMES = (0.6, 1.1, 3.5, 9.6, 16.7, 38.4)
 #: Target: RRT + optimization of implant-fig8 at 6 channels, on one core (s).
 TARGET_SECONDS = 20.0
 
@@ -152,7 +149,7 @@ def section_table_one(rrt_settings: RRTSettings) -> None:
             f"{channels:<10}{rrt_time:8.2f}{result.time:8.2f}{total:9.2f}{result.iterations:6d}"
             f"{rrt_objective(problem, rrt):10.4f}{result.objective:10.5f}  "
             f"{result.status:<16}{'valid' if valid else 'INVALID':<9}"
-            f"{PAPER_RRT_TIMES[channels - 1]:10.1f}{PAPER_OPT_TIMES[channels - 1]:10.1f}",
+            f"{PAPER_RRT[channels]:10.1f}{PAPER_OPT[channels]:10.1f}",
             flush=True,
         )
         if channels == 6:
