@@ -22,6 +22,8 @@ division warning, even at an angle of exactly zero.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
@@ -59,9 +61,10 @@ Array = NDArray[np.float64]
 # --------------------------------------------------------------------------------------------
 
 
-def _series(t2: Array, coefficients: tuple[float, ...]) -> Array:
-    """Horner evaluation of sum_i coefficients[i] * t2**i."""
-    result = np.full_like(t2, coefficients[-1])
+def _series(t2: Array, coefficients: Sequence[float] | Array) -> Array:
+    """Horner evaluation of sum_i coefficients[i] * t2**i; with coefficients of shape (n, r, 1),
+    r series at once, shape (r, *t2.shape)."""
+    result = coefficients[-1] * np.ones_like(t2)
     for c in coefficients[-2::-1]:
         result = result * t2 + c
     return result
@@ -132,6 +135,9 @@ def _inverse_jacobian_coefficient(t2: Array) -> Array:
     return np.where(small, series, closed)
 
 
+_RODRIGUES_SERIES = np.array([_SIN_OVER, _ONE_MINUS_COS_OVER, _MINUS_SIN_OVER]).T[:, :, None]
+
+
 def rodrigues_coefficients(angle_squared: ArrayLike) -> tuple[Array, Array, Array]:
     """The three coefficients of the SO(3) exponential and its left Jacobian.
 
@@ -147,16 +153,16 @@ def rodrigues_coefficients(angle_squared: ArrayLike) -> tuple[Array, Array, Arra
         theta in rad (Taylor series below :data:`SMALL_ANGLE`).
     """
     t2 = _as_array(angle_squared)
-    small, t = _angle(t2)
+    shape, t2 = t2.shape, t2.reshape(-1)
+    small = t2 < SMALL_ANGLE**2
+    t = np.sqrt(np.where(small, 1.0, t2))
     sin_t = np.sin(t)
     a = sin_t / t
     b = 2.0 * np.sin(0.5 * t) ** 2 / (t * t)
     c = (t - sin_t) / (t * t * t)
-    if np.any(small):  # one angle computation and one sine for all three (a hot path)
-        a = np.where(small, _series(t2, _SIN_OVER), a)
-        b = np.where(small, _series(t2, _ONE_MINUS_COS_OVER), b)
-        c = np.where(small, _series(t2, _MINUS_SIN_OVER), c)
-    return a, b, c
+    if small.any():  # the three series at once, only where needed (a hot path)
+        a[small], b[small], c[small] = _series(t2[small], _RODRIGUES_SERIES)
+    return a.reshape(shape), b.reshape(shape), c.reshape(shape)
 
 
 def _as_array(a: ArrayLike) -> Array:

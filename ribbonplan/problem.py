@@ -14,6 +14,7 @@ import numpy as np
 import trimesh
 
 from ribbonplan.geometry.collision import Solid, mesh_solid
+from ribbonplan.geometry.depth import ImplantDepthBound
 from ribbonplan.geometry.entry import EntryRegion
 from ribbonplan.geometry.shapes import ShapeGeometry
 from ribbonplan.io.schema import Limits, Scenario, Weights
@@ -88,6 +89,12 @@ class Problem:
         0.1 s for the 13,000 triangles of implant-fig8) and shared by loader, planners and
         verifier."""
         return mesh_solid(self.extended_implant)
+
+    @cached_property
+    def depth_bound(self) -> ImplantDepthBound:
+        """The analytic depth bound inside the implant, built once on first use (its slack is
+        measured on the implant mesh) and shared by the planner's checks and sampling."""
+        return ImplantDepthBound(self.scenario.implant, self.implant.mesh)
 
     @property
     def coverage_grid(self) -> float:

@@ -40,7 +40,6 @@ from ribbonplan.planning.sampling import (
 from ribbonplan.planning.validity import (
     MAX_HULL_ERROR,
     SAFETY_MARGIN,
-    ImplantDepthBound,
     PieceChecker,
     corner_radius,
     edge_subdivision,
@@ -335,7 +334,7 @@ def test_sub_piece_hulls_hold_the_swept_volume_within_the_hull_error(step):
 
 def test_implant_depth_bound_never_exceeds_the_wall_distance(problems):
     problem = problems("implant-fig8")
-    bound = ImplantDepthBound(problem.scenario.implant, problem.implant.mesh)
+    bound = problem.depth_bound
     wall = mesh_solid(problem.extended_implant)
     rng = np.random.default_rng(3)
     centres = rng.uniform([-20, -20, 3], [20, 20, 90], (300, 3))
@@ -356,6 +355,19 @@ def test_implant_depth_bound_never_exceeds_the_wall_distance(problems):
         )
         assert lower[i] <= exact + 1e-9
     assert (lower > 0).sum() > 100
+
+
+@pytest.mark.parametrize("name", ["implant-fig8", "two-walls"])
+def test_depth_bound_containment_equals_the_mesh_test(problems, name):
+    problem = problems(name)
+    bound = problem.depth_bound
+    assert bound is problem.depth_bound  # built once
+    low, high = problem.extended_implant.bounds
+    points = np.random.default_rng(5).uniform(low - 2.0, high + 2.0, (4000, 3))
+    for mesh, inscribed in ((problem.implant.mesh, True), (problem.extended_implant, False)):
+        inside = bound.contains(points, mesh, inscribed)
+        np.testing.assert_array_equal(inside, mesh.contains(points))
+    assert (bound.lower_bound(points[:, None, :]) > 0).sum() > 500  # most decided analytically
 
 
 def test_dwell_boxes_and_earlier_ribbons_are_obstacles(problems):
@@ -528,7 +540,8 @@ def test_start_in_collision_is_invalid_start(problems):
 def test_progress_reports_every_hundred_iterations_and_at_the_end(problems):
     problem = problems("two-walls")
     calls: list[tuple[str, int, int]] = []
-    result = plan_rrt(problem, bounded(0, 250), progress=lambda *args: calls.append(args))
+    result = plan_rrt(problem, bounded(3, 250), progress=lambda *args: calls.append(args))
+    assert result.ribbons[0].status == status.MAX_ITERATIONS
     assert [c[1] for c in calls] == [100, 200, 250]
     assert calls[-1] == ("r1", 250, result.ribbons[0].tree_size)
 

@@ -35,6 +35,7 @@ __all__ = [
     "mesh_solid",
     "min_distance_between",
     "pairwise_distances",
+    "piece_convex",
     "sphere_solid",
 ]
 
@@ -124,6 +125,12 @@ def _build_convexes(vertices: np.ndarray, centers: np.ndarray) -> list[coal.Conv
         convex.center[:] = c
         out.append(convex)
     return out
+
+
+def piece_convex(vertices: np.ndarray) -> coal.Convex:
+    """One coal.Convex of a ribbon piece from its vertices (8, 3) in mm (piece layout)."""
+    vertices = np.asarray(vertices, dtype=np.float64)
+    return _build_convexes(vertices[None], vertices.mean(axis=0)[None])[0]
 
 
 def _distance_request() -> coal.DistanceRequest:

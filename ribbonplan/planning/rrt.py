@@ -53,7 +53,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from ribbonplan.geometry.entry import EntryRegion
-from ribbonplan.geometry.ribbon import dwell_vertices, piece_vertices
+from ribbonplan.geometry.ribbon import cross_section_corners, dwell_vertices, piece_vertices
 from ribbonplan.io.schema import Limits
 from ribbonplan.kinematics import propagate
 from ribbonplan.plan import FAILED, Plan, RibbonPlan
@@ -79,7 +79,6 @@ from ribbonplan.planning.validity import (
     edge_vertices,
     entry_fraction,
     entry_ok,
-    hull_error,
     path_pieces,
 )
 from ribbonplan.problem import Problem, RibbonSpec
@@ -106,6 +105,10 @@ PROGRESS_INTERVAL = 100
 #: Targets are followed for up to this many extensions in a row ("connect"); free-space
 #: targets until the tree is within one step of them.
 CONNECT_STEPS = 100
+
+#: A connect steers this many steps before it checks their edges at once, then twice as many,
+#: and so on (one check of several edges costs little more than one of a single edge).
+FIRST_RUN = 2
 
 #: Entry targets drawn per goal iteration; the one the tree reaches by the shortest arc is
 #: connected to (ribbons then land where they naturally head, not across the implant).
@@ -645,6 +648,28 @@ class _Solution(NamedTuple):
     pose: np.ndarray
 
 
+class _Run(NamedTuple):
+    """Steps steered from a node, before their edges are checked.
+
+    Attributes:
+        steps: J steps ``(s, k, w)`` (3,) (mm, rad, rad).
+        poses: (P+1, 4, 4) the cross-sections from the node's pose through every sub-piece of
+            the steps, mm; sub-piece p lies between ``poses[p]`` and ``poses[p + 1]``.
+        ends: J indices into ``poses`` of each step's end.
+        errors: (P,) hull error (mm) of each sub-piece.
+        crossing: the step (3,) after them that crosses the entry plane, or None.
+        done: whether the connect ends after them (the plane is crossed, the free-space target
+            is within one step, or no arc reaches it).
+    """
+
+    steps: list[np.ndarray]
+    poses: np.ndarray
+    ends: list[int]
+    errors: np.ndarray
+    crossing: np.ndarray | None
+    done: bool
+
+
 @dataclass
 class _Shared:
     """What every ribbon's planner shares: the problem, its settings and the fixed world."""
@@ -681,7 +706,6 @@ class _RibbonPlanner:
         self.nearest = _Nearest(self.tree, shared.problem.limits, twist)
         self.queries = 0
         self.restarts = 0
-        self._ahead = np.array([LOOKAHEAD, 0.0, 0.0])
 
     def run(self, max_iterations: int) -> RibbonResult:
         """Grow the tree until the entry region is reached or a limit runs out."""
@@ -739,72 +763,141 @@ class _RibbonPlanner:
     def _connect(self, node: int, point: np.ndarray, toward_entry: bool) -> _Solution | None:
         """Extend from ``node`` towards ``point``, step after step, until the goal is reached
         (the solution), an extension fails, a free-space target is within one step, or
-        :data:`CONNECT_STEPS` steps were taken."""
-        step_length = self.shared.step_length
-        for _ in range(CONNECT_STEPS):
-            outcome = self._extend(node, point, toward_entry)
-            if not isinstance(outcome, int):
-                return outcome
-            node = outcome
-            if not toward_entry and _gap(self.tree.poses[node], point) < step_length:
+        :data:`CONNECT_STEPS` steps were taken.
+
+        Steps are steered in runs of :data:`FIRST_RUN` steps, then twice as many, and so on;
+        the edges of a run are checked together and the steps before the first blocked one
+        join the tree.
+        """
+        left, length = CONNECT_STEPS, FIRST_RUN
+        while left > 0:
+            run = self._steer(node, point, toward_entry, min(length, left))
+            node, clear = self._grow(node, run, toward_entry)
+            if not clear:
                 return None
+            if run.crossing is not None:
+                return self._finish(node, run.crossing)
+            if run.done:
+                return None
+            left -= len(run.steps)
+            length *= 2
         return None
 
-    def _extend(self, node: int, point: np.ndarray, toward_entry: bool) -> int | _Solution | None:
-        """Extend ``node`` towards ``point``: the new node, a solution, or None.
+    def _steer(self, node: int, point: np.ndarray, toward_entry: bool, count: int) -> _Run:
+        """Up to ``count`` extensions from ``node`` towards ``point``, not yet checked.
 
-        Towards a free-space target the extension aims one step along the reachability arc,
+        Towards a free-space target each extension aims one step along the reachability arc,
         and half the sampled twists turn the normal towards the target; towards an entry target
         (a connect) it aims at the target itself (turn to face it, then go straight) and does
-        not steer the twist, which would only spend torsion.
+        not steer the twist, which would only spend torsion. The run stops early when a step
+        crosses the entry plane (kept apart as ``crossing``), when a free-space target is
+        within one step, or when no arc reaches it.
         """
         tree, limits = self.tree, self.problem.limits
-        pose = tree.poses[node]
-        if toward_entry:
-            aim, twist = point, None
-        else:
-            aim = arc_point(pose, point, self.shared.step_length, limits.max_curvature)
-            if aim is None:
-                return None
-            twist = twist_towards(pose, point, tree.steps[node, 2])
+        step_length = self.shared.step_length
+        pose, twist_before = tree.poses[node], tree.steps[node, 2]
+        curvature, torsion = tree.curvature[node], tree.torsion[node]
+        steps: list[np.ndarray] = []
+        poses, ends, errors = [pose[None]], [], []
+        crossing, done = None, False
+        for _ in range(count):
+            if toward_entry:
+                aim, twist = point, None
+            else:
+                aim = arc_point(pose, point, step_length, limits.max_curvature)
+                if aim is None:
+                    done = True
+                    break
+                twist = twist_towards(pose, point, twist_before)
+            step, along, error = self._best_step(pose, aim, twist, curvature, torsion)
+            if self.problem.entry.plane_offset(along[-1, :3, 3]) >= 0.0:
+                crossing, done = step, True
+                break
+            steps.append(step)
+            poses.append(along)
+            errors.extend([error] * len(along))
+            ends.append(len(errors))
+            pose, twist_before = along[-1], step[2]
+            curvature, torsion = curvature + abs(step[1]), torsion + abs(step[2])
+            if not toward_entry and _gap(pose, point) < step_length:
+                done = True
+                break
+        return _Run(steps, np.concatenate(poses), ends, np.array(errors), crossing, done)
+
+    def _best_step(
+        self,
+        pose: np.ndarray,
+        aim: np.ndarray,
+        twist: float | None,
+        curvature: float,
+        torsion: float,
+    ) -> tuple[np.ndarray, np.ndarray, float]:
+        """Of ``K`` sampled steps from ``pose`` (4, 4), whose path has spent ``curvature`` and
+        ``torsion`` (rad), the one ending closest to ``aim`` (3,): the step (3,), its poses
+        (m, 4, 4) at the fractions j / m (the last is its end) and their hull error (mm)."""
+        limits = self.problem.limits
         controls = self.controls.sample(
             self.shared.settings.controls_per_extension,
-            limits.max_total_curvature - tree.curvature[node],
-            limits.max_total_torsion - tree.torsion[node],
+            limits.max_total_curvature - curvature,
+            limits.max_total_torsion - torsion,
             twist,
         )
         # Every candidate at the fractions j / m of its step, m sub-pieces for the sharpest.
-        count = int(edge_subdivision(controls, self.radius)[0].max())
+        counts, errors = edge_subdivision(controls, self.radius)
+        count = int(counts.max())
         fractions = np.arange(1, count + 1)[:, None, None] / count
         along = propagate(pose, fractions * controls)  # (m, K, 4, 4)
         best = int(np.argmin(np.linalg.norm(along[-1, :, :3, 3] - aim, axis=1)))
-        step, end = controls[best], along[-1, best]
-        if self.problem.entry.plane_offset(end[:3, 3]) >= 0.0:
-            solution = self._goal(node, step)
-            if solution is not None:
-                return solution
-        elif self._pieces_free(np.concatenate([pose[None], along[:, best]]),
-                               hull_error(step, count, self.radius)[0]):  # fmt: skip
-            child = tree.add(node, step, end)
-            if not toward_entry and not self._clear_ahead(end):
-                tree.domain[child] = DOMAIN_RADIUS**2
-            return child
-        if node != 0:  # a restricted root could freeze a tree hemmed in at its start
-            tree.domain[node] = min(tree.domain[node], DOMAIN_RADIUS**2)
-        return None
+        error = float(errors[best]) * (int(counts[best]) / count) ** 2  # split into m, not its own
+        return controls[best], along[:, best], error
 
-    def _pieces_free(self, poses: np.ndarray, error: float) -> bool:
-        """Whether the sub-pieces between cross-sections at ``poses`` (m+1, 4, 4), each within
-        ``error`` mm of the swept volume, keep their clearance."""
-        self.queries += 1
-        vertices = piece_vertices(poses, self.spec.width, self.spec.thickness)
-        return self.shared.checker.free(vertices, np.full(len(vertices), error), self.index)
+    def _grow(self, node: int, run: _Run, toward_entry: bool) -> tuple[int, bool]:
+        """Check the edges of ``run`` from ``node`` at once and add the steps before the first
+        blocked one; the last node added (or ``node``) and whether none was blocked."""
+        if not run.steps:
+            return node, True
+        vertices = piece_vertices(run.poses, self.spec.width, self.spec.thickness)
+        first = self.shared.checker.first_blocked(vertices, run.errors, self.index)
+        clear = int(np.searchsorted(run.ends, first, side="right"))
+        self.queries += min(clear + 1, len(run.steps))
+        added = []
+        for step, end in zip(run.steps[:clear], run.ends[:clear], strict=True):
+            node = self.tree.add(node, step, run.poses[end])
+            added.append(node)
+        if added and not toward_entry:
+            self._look_ahead(np.array(added))
+        if clear < len(run.steps):
+            self._restrict(node)
+            return node, False
+        return node, True
 
-    def _clear_ahead(self, pose: np.ndarray) -> bool:
-        """Whether the straight run of :data:`LOOKAHEAD` mm from ``pose`` (4, 4) is clear."""
-        end = pose.copy()  # a straight step: the frame moves along its tangent
-        end[:3, 3] += LOOKAHEAD * pose[:3, 0]
-        return self._edge_free(pose, self._ahead, end)
+    def _look_ahead(self, nodes: np.ndarray) -> None:
+        """Restrict the domain of the nodes (k,) whose straight run of :data:`LOOKAHEAD` mm is
+        not clear."""
+        poses = self.tree.poses[nodes]
+        ahead = poses.copy()  # straight steps: the frames move along their tangents
+        ahead[:, :3, 3] += LOOKAHEAD * poses[:, :3, 0]
+        width, thickness = self.spec.width, self.spec.thickness
+        near = cross_section_corners(poses, width, thickness)
+        far = cross_section_corners(ahead, width, thickness)
+        vertices = np.concatenate([near, far], axis=1)  # (k, 8, 3)
+        self.queries += len(nodes)
+        blocked = self.shared.checker.blocked(vertices, np.zeros(len(nodes)), self.index)
+        self.tree.domain[nodes[blocked]] = DOMAIN_RADIUS**2
+
+    def _restrict(self, node: int) -> None:
+        """Restrict the domain of ``node``, whose extension failed (never the root: a
+        restricted root could freeze a tree hemmed in at its start)."""
+        if node != 0:
+            self.tree.domain[node] = min(self.tree.domain[node], DOMAIN_RADIUS**2)
+
+    def _finish(self, node: int, step: np.ndarray) -> _Solution | None:
+        """The solution through ``step`` (3,) from ``node``, which crosses the entry plane, or
+        None (and ``node`` restricted) if its shortened edge is not valid."""
+        solution = self._goal(node, step)
+        if solution is None:
+            self._restrict(node)
+        return solution
 
     def _edge_free(self, pose: np.ndarray, step: np.ndarray, end: np.ndarray) -> bool:
         """Whether the edge ``step`` (3,) from ``pose`` to ``end`` (4, 4) keeps its clearance."""
@@ -884,8 +977,8 @@ def plan_rrt(
             problem, settings, step_length, PieceChecker(problem), Footprints(), progress,
             attempt,
         )  # fmt: skip
-        for i, spec in enumerate(problem.ribbons):
-            shared.checker.fixed.add(dwell_vertices(spec)[None], 0.0, i)
+        dwells = np.stack([dwell_vertices(spec) for spec in problem.ribbons])
+        shared.checker.fixed.add(dwells, 0.0, np.arange(len(problem.ribbons)))
         results = _plan_sequence(shared, order, final=attempt == settings.attempts - 1)
         if best is None or _solved_count(results) > _solved_count(best[0]):
             best = results, order

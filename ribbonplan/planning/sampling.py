@@ -362,7 +362,7 @@ class TargetSampler:
     def free(self, points: np.ndarray) -> np.ndarray:
         """(n,) whether points (n, 3) in mm lie in the free implant volume (approximately
         outside the planned ribbons)."""
-        keep = self.problem.implant.mesh.contains(points)
+        keep = self.problem.depth_bound.contains(points, self.problem.implant.mesh, inscribed=True)
         keep[keep] = ~self._in_obstacle(points[keep])
         near = np.flatnonzero(keep)
         keep[near] = ~self.footprints.occupied(points[near])

@@ -19,27 +19,22 @@ Lengths are millimetres, angles radians.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
 from dataclasses import dataclass
 
 import coal
 import numpy as np
-import trimesh
 
-from ribbonplan.geometry.collision import ConvexPieces, Solid
+from ribbonplan.geometry.collision import ConvexPieces, Solid, piece_convex
 from ribbonplan.geometry.entry import EntryRegion
 from ribbonplan.geometry.ribbon import cross_section_corners, piece_vertices
-from ribbonplan.io.schema import Shape
 from ribbonplan.kinematics import propagate
 from ribbonplan.problem import Problem
-from ribbonplan.tolerances import DISTANCE_TOLERANCE, TESSELLATION_TOLERANCE
+from ribbonplan.tolerances import DISTANCE_TOLERANCE
 
 __all__ = [
     "MAX_HULL_ERROR",
-    "MIN_TESSELLATION_SLACK",
     "SAFETY_MARGIN",
     "FixedPieces",
-    "ImplantDepthBound",
     "PieceChecker",
     "PieceSet",
     "edge_subdivision",
@@ -60,10 +55,6 @@ __all__ = [
 SAFETY_MARGIN = 0.02
 #: Largest hull error (mm) of one sub-piece: edges are subdivided until their bound is below.
 MAX_HULL_ERROR = 0.025
-#: The implant meshes lie up to this far (mm) inside the analytic shapes the depth bound uses.
-#: (shapes.py promises TESSELLATION_TOLERANCE; its icospheres reach 0.0071 mm at a radius of
-#: 25 mm, so twice that, or more when the mesh itself shows more, see ImplantDepthBound.)
-MIN_TESSELLATION_SLACK = 2.0 * TESSELLATION_TOLERANCE
 #: Entry plane offset (mm) that the shortened last step reaches.
 ENTRY_PLANE_TOLERANCE = 1e-10
 
@@ -228,100 +219,6 @@ def entry_ok(pose: np.ndarray, width: float, thickness: float, entry: EntryRegio
     )
 
 
-# ----------------------------------------------------------------------------- implant bound
-
-
-@dataclass(frozen=True)
-class _Box:
-    center: np.ndarray  # (3,)
-    axes: np.ndarray  # (3, 3) columns are the box axes
-    half: np.ndarray  # (3,)
-
-    def depth(self, points: np.ndarray) -> np.ndarray:
-        local = (points - self.center) @ self.axes
-        return np.min(self.half - np.abs(local), axis=-1)
-
-
-@dataclass(frozen=True)
-class _Cylinder:
-    center: np.ndarray  # (3,)
-    axis: np.ndarray  # (3,) unit
-    radius: float
-    half_height: float
-
-    def depth(self, points: np.ndarray) -> np.ndarray:
-        local = points - self.center
-        along = local @ self.axis
-        radial = np.linalg.norm(local - along[..., None] * self.axis, axis=-1)
-        return np.minimum(self.radius - radial, self.half_height - np.abs(along))
-
-
-@dataclass(frozen=True)
-class _Sphere:
-    center: np.ndarray  # (3,)
-    radius: float
-
-    def depth(self, points: np.ndarray) -> np.ndarray:
-        return self.radius - np.linalg.norm(points - self.center, axis=-1)
-
-
-_Convex = _Box | _Cylinder | _Sphere
-
-
-def _convex_parts(shape: Shape) -> list[_Convex]:
-    """The convex primitives of a scenario shape (mesh parts have none)."""
-    kind = shape.kind
-    if kind == "box":
-        rotation = np.eye(3) if shape.box.rotation is None else np.asarray(shape.box.rotation)
-        half = np.asarray(shape.box.size, float) / 2
-        return [_Box(np.asarray(shape.box.center, float), rotation, half)]
-    if kind == "cylinder":
-        spec = shape.cylinder
-        axis = np.asarray(spec.axis, float) / np.linalg.norm(spec.axis)
-        return [_Cylinder(np.asarray(spec.center, float), axis, spec.radius, spec.height / 2)]
-    if kind == "sphere":
-        return [_Sphere(np.asarray(shape.sphere.center, float), shape.sphere.radius)]
-    if kind == "union":
-        return [part for item in shape.union for part in _convex_parts(item)]
-    return []
-
-
-class ImplantDepthBound:
-    """A cheap lower bound on how deep convex pieces lie inside the implant.
-
-    The depth inside a convex primitive is concave, so its least value over a convex piece is
-    at a vertex; a piece at depth ``d`` inside one primitive of the implant's union is at least
-    ``d`` from the union's (and the extended implant's) boundary. The bound is that depth
-    over the best primitive, less ``slack``: how far the implant mesh lies inside the
-    primitives (at least :data:`MIN_TESSELLATION_SLACK`, or 1.5 times the deepest face centre
-    of the mesh). It is only meaningful when positive. Mesh parts of the implant contribute
-    nothing (coal decides).
-
-    Attributes:
-        parts: the convex primitives of the implant.
-        slack: mm subtracted from the primitives' depth.
-    """
-
-    def __init__(self, implant: Shape, mesh: trimesh.Trimesh | None = None) -> None:
-        """Build from the scenario's implant shape and, to measure the slack, its mesh."""
-        self.parts = tuple(_convex_parts(implant))
-        self.slack = MIN_TESSELLATION_SLACK
-        if mesh is not None and self.parts:
-            deepest = float(self._depth(mesh.triangles_center[:, None, :]).max())
-            self.slack = max(self.slack, 1.5 * deepest)
-
-    def _depth(self, vertices: np.ndarray) -> np.ndarray:
-        """(P,) the best primitive's least depth (mm) of vertex sets (P, V, 3)."""
-        best = np.full(len(vertices), -np.inf)
-        for part in self.parts:
-            best = np.maximum(best, part.depth(vertices).min(axis=1))
-        return best
-
-    def lower_bound(self, vertices: np.ndarray) -> np.ndarray:
-        """(P,) lower bound (mm) on the wall distance of pieces (P, 8, 3), when positive."""
-        return self._depth(vertices) - self.slack
-
-
 # ----------------------------------------------------------------------------- broad phase
 
 
@@ -425,12 +322,15 @@ class FixedPieces:
     def __len__(self) -> int:
         return len(self.pieces)
 
-    def add(self, vertices: np.ndarray, errors: np.ndarray | float, owner: int) -> None:
-        """Add pieces (n, 8, 3) in mm with hull errors (n,) (mm), all belonging to ``owner``."""
+    def add(
+        self, vertices: np.ndarray, errors: np.ndarray | float, owner: np.ndarray | int
+    ) -> None:
+        """Add pieces (n, 8, 3) in mm with hull errors (n,) (mm) belonging to the ribbons
+        ``owner`` (n,) (or one ribbon for all)."""
         vertices = np.asarray(vertices, float).reshape(-1, 8, 3)
         self.pieces = ConvexPieces.concatenate([self.pieces, ConvexPieces(vertices)])
         self.errors = np.concatenate([self.errors, np.broadcast_to(errors, len(vertices))])
-        self.owner = np.concatenate([self.owner, np.full(len(vertices), owner)])
+        self.owner = np.concatenate([self.owner, np.broadcast_to(owner, len(vertices))])
         self.axes = np.concatenate([self.axes, _piece_axes(vertices)])
         self._others.clear()
 
@@ -459,7 +359,7 @@ class PieceChecker:
     def __init__(self, problem: Problem) -> None:
         """Build the broad phases of ``problem``."""
         self.problem = problem
-        self.depth = ImplantDepthBound(problem.scenario.implant, problem.implant.mesh)
+        self.depth = problem.depth_bound
         self.wall = problem.wall
         self.obstacles: tuple[Solid, ...] = tuple(
             solid for shape in problem.obstacles for solid in shape.solids
@@ -497,50 +397,84 @@ class PieceChecker:
             clearance: the distance to keep before hull errors (mm); by default the
                 problem's clearance plus :data:`SAFETY_MARGIN`.
         """
+        return self.first_blocked(vertices, errors, owner, clearance) == len(vertices)
+
+    def first_blocked(
+        self,
+        vertices: np.ndarray,
+        errors: np.ndarray,
+        owner: int,
+        clearance: float | None = None,
+    ) -> int:
+        """Index of the first piece of a chain (as in :meth:`free`) that does not keep its
+        clearance; ``m`` when every piece does. Pieces after that one are not decided."""
+        blocked = self._blocked(vertices, errors, owner, clearance, first_only=True)
+        hits = np.flatnonzero(blocked)
+        return int(hits[0]) if len(hits) else len(vertices)
+
+    def blocked(
+        self,
+        vertices: np.ndarray,
+        errors: np.ndarray,
+        owner: int,
+        clearance: float | None = None,
+    ) -> np.ndarray:
+        """(m,) whether each piece, a chain of one (it starts at a cross-section known to be
+        inside and clear), does not keep its clearance. Arguments as in :meth:`free`."""
+        return self._blocked(vertices, errors, owner, clearance, first_only=False)
+
+    def _blocked(self, vertices, errors, owner, clearance, first_only: bool) -> np.ndarray:
+        """(m,) blocked pieces: every broad-phase survivor is decided by coal, in piece order,
+        stopping at the first blocked piece when ``first_only``."""
         base = self.problem.clearance + SAFETY_MARGIN if clearance is None else clearance
         need = base + np.asarray(errors, float)
-        pieces: list[ConvexPieces] = []
+        blocked = np.zeros(len(vertices), dtype=bool)
+        convexes: dict[int, coal.Convex] = {}
+        for i, geometry, transform, required in self._survivors(vertices, need, owner):
+            if blocked[i]:
+                continue
+            if i not in convexes:
+                convexes[i] = piece_convex(vertices[i])
+            if self._distance(geometry, transform, convexes[i]) < required:
+                blocked[i] = True
+                if first_only:
+                    break
+        return blocked
 
-        def convexes() -> Sequence[coal.Convex]:
-            if not pieces:
-                pieces.append(ConvexPieces(vertices))
-            return pieces[0].convexes
+    def _survivors(self, vertices, need, owner) -> list[tuple[int, object, object, float]]:
+        """What the broad phases leave for coal, sorted by piece: ``(piece, geometry,
+        transform, required distance)`` for obstacles, fixed pieces and the wall, in that
+        order within a piece."""
+        others = self.fixed.others(owner)
+        obstacle_piece, obstacle = self._obstacle_pairs(vertices, need)
+        fixed_piece, fixed = others.candidates(vertices, need)
+        wall_piece = np.flatnonzero(self.depth.lower_bound(vertices) < need)
+        pieces = np.concatenate([obstacle_piece, fixed_piece, wall_piece])
+        if not len(pieces):
+            return []
+        wall = self.wall
+        solids = self.obstacles
+        items = (
+            [(solids[o].geometry, solids[o].transform, need[i])
+             for i, o in zip(obstacle_piece.tolist(), obstacle.tolist(), strict=True)]
+            + [(others.pieces.convexes[j], _IDENTITY, need[i] + others.errors[j])
+               for i, j in zip(fixed_piece.tolist(), fixed.tolist(), strict=True)]
+            + [(wall.geometry, wall.transform, need[i]) for i in wall_piece.tolist()]
+        )  # fmt: skip
+        order = np.argsort(pieces, kind="stable").tolist()
+        return [(int(pieces[k]), *items[k]) for k in order]
 
-        return (
-            self._obstacles_free(vertices, need, convexes)
-            and self._fixed_free(vertices, need, owner, convexes)
-            and self._wall_free(vertices, need, convexes)
-        )
-
-    def _obstacles_free(self, vertices, need, convexes) -> bool:
+    def _obstacle_pairs(self, vertices, need) -> tuple[np.ndarray, np.ndarray]:
+        """Pairs (piece, obstacle solid) whose AABB gap is below the piece's need."""
         if not self.obstacles:
-            return True
+            empty = np.zeros(0, dtype=int)
+            return empty, empty
         gap = np.maximum(
             vertices.min(axis=1)[:, None] - self._obstacle_max,
             self._obstacle_min - vertices.max(axis=1)[:, None],
         ).max(axis=2)  # (m, O) lower bounds from the AABBs
-        for i, o in np.argwhere(gap < need[:, None]).tolist():
-            solid = self.obstacles[o]
-            if self._distance(solid.geometry, solid.transform, convexes()[i]) < need[i]:
-                return False
-        return True
-
-    def _fixed_free(self, vertices, need, owner, convexes) -> bool:
-        others = self.fixed.others(owner)
-        new, old = others.candidates(vertices, need)
-        for i, j in zip(new.tolist(), old.tolist(), strict=True):
-            gap = self._distance(others.pieces.convexes[j], _IDENTITY, convexes()[i])
-            if gap < need[i] + others.errors[j]:
-                return False
-        return True
-
-    def _wall_free(self, vertices, need, convexes) -> bool:
-        bound = self.depth.lower_bound(vertices)
-        wall = self.wall
-        for i in np.flatnonzero(bound < need):
-            if self._distance(wall.geometry, wall.transform, convexes()[i]) < need[i]:
-                return False
-        return True
+        pairs = np.argwhere(gap < need[:, None])
+        return pairs[:, 0], pairs[:, 1]
 
     def start_problem(self, vertices: np.ndarray, owner: int) -> str | None:
         """Why a dwell box (8, 3) in mm cannot start a ribbon, or None when it can.
@@ -550,7 +484,7 @@ class PieceChecker:
         """
         box = np.asarray(vertices, float)[None]
         center = box.mean(axis=1)
-        if not self.problem.extended_implant.contains(center)[0]:
+        if not self.depth.contains(center, self.problem.extended_implant)[0]:
             return "the dwell segment lies outside the implant"
         for shape in self.problem.obstacles:
             if any(solid.is_mesh for solid in shape.solids) and shape.mesh.contains(center)[0]:
