@@ -397,6 +397,47 @@ def test_dwell_boxes_and_earlier_ribbons_are_obstacles(problems):
     assert checker.free(piece_vertices(offset, second.width, second.thickness), np.zeros(1), 0)
 
 
+def test_first_blocked_and_blocked_agree_with_piece_by_piece_checks(problems):
+    problem = problems("two-walls")
+    checker = PieceChecker(problem)
+    spec = problem.ribbons[0]
+    # A straight run from the start: its pieces go from clear to through the implant wall.
+    steps = np.tile([2.0, 0.0, 0.0], (60, 1))
+    poses = integrate(spec.start, steps)
+    vertices = piece_vertices(poses, spec.width, spec.thickness)
+    errors = np.zeros(len(vertices))
+    single = np.array([not checker.free(v[None], errors[:1], 0) for v in vertices])
+    assert single.any() and not single.all()
+    np.testing.assert_array_equal(checker.blocked(vertices, errors, 0), single)
+    assert checker.first_blocked(vertices, errors, 0) == int(np.argmax(single))
+    clear = int(np.argmax(single))
+    assert checker.first_blocked(vertices[:clear], errors[:clear], 0) == clear
+    assert checker.free(vertices[:clear], errors[:clear], 0)
+    assert not checker.free(vertices, errors, 0)
+
+
+def test_a_connect_keeps_the_steps_before_the_first_blocked_edge(problems):
+    problem = problems("two-walls")
+    settings = bounded(0, 10)
+    shared = rrt_module._Shared(
+        problem, settings, settings.resolved_step_length(problem), PieceChecker(problem),
+        Footprints(), None, 0,
+    )  # fmt: skip
+    planner = rrt_module._RibbonPlanner(shared, 0)
+    start = planner.tree.poses[0]
+    far = start[:3, 3] + 200.0 * start[:3, 0]  # straight ahead, beyond the implant wall
+    assert planner._connect(0, far, toward_entry=False) is None
+    tree = planner.tree
+    assert tree.size > 1
+    steps, poses = tree.path(tree.size - 1)
+    np.testing.assert_allclose(integrate(start, steps), poses, atol=1e-9)
+    spec = problem.ribbons[0]
+    vertices, errors = path_pieces(poses, steps, spec.width, spec.thickness)
+    assert shared.checker.free(vertices, errors, 0)
+    assert poses[-1, 2, 3] > 67.0  # it stopped above the upper wall (z 63..67)
+    assert tree.domain[tree.size - 1] == rrt_module.DOMAIN_RADIUS**2
+
+
 def test_goal_step_ends_exactly_on_the_entry_plane(problems):
     entry = problems("implant-fig8").entry
     rng = np.random.default_rng(5)

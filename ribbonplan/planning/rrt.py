@@ -21,6 +21,10 @@ Additions to the paper's algorithm, each measured with ``benchmarks/rrt.py``:
   best of :data:`GOAL_CANDIDATES` draws, aimed at straight) until the goal or a collision.
   A free-space target that no node can reach makes the iteration a goal iteration (ribbons
   that start facing the entry, with the implant behind them, then need few iterations).
+* Batched checks: a connect steers :data:`FIRST_RUN` steps (then twice as many, and so on)
+  before it checks their edges in one call (:meth:`~.validity.PieceChecker.first_blocked`);
+  the steps before the first blocked edge join the tree, as with a check per step (only the
+  draws of the steps after it are spent), for a fraction of the broad-phase cost.
 * Dynamic domains: a node whose extension failed, or (for nodes grown towards free-space
   targets) whose straight continuation for :data:`LOOKAHEAD` mm is blocked, only serves
   targets within :data:`DOMAIN_RADIUS`.
@@ -125,9 +129,10 @@ LOOKAHEAD = 10.0
 TWIST_AWARE = True
 #: Targets closer (mm) than this to a node's tangent line need no twist in that search.
 TWIST_TOLERANCE = 2.0
-#: Iterations after which a tree that has not reached the goal is grown anew (then twice as
-#: many, and so on); 0 never restarts.
+#: Iterations after which a tree that has not reached the goal is grown anew (then
+#: RESTART_GROWTH times as many, and so on); 0 never restarts.
 RESTART_ITERATIONS = 1500
+RESTART_GROWTH = 2
 #: Iterations after which a ribbon planned after a solved one gives up, in every attempt but
 #: the last (``RRTSettings.attempts``): blocked ribbons then reach the next attempt quickly.
 BLOCKED_ITERATIONS = 2000
@@ -722,7 +727,7 @@ class _RibbonPlanner:
                 break
             if next_restart and iteration > next_restart:
                 self._restart()
-                length *= 2
+                length *= RESTART_GROWTH
                 next_restart += length
             solution = self._iterate()
             if iteration % PROGRESS_INTERVAL == 0 and solution is None:
