@@ -12,8 +12,6 @@ that both give the same points. Each figure is the median of ``--repeats`` runs.
 from __future__ import annotations
 
 import argparse
-import os
-import platform
 import statistics
 import sys
 import time
@@ -22,6 +20,7 @@ from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
+from one_core import machine
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
@@ -59,9 +58,7 @@ def main() -> None:
         "--reference", action="store_true", help="also time the brute-force grid test"
     )
     args = parser.parse_args()
-    print(
-        f"machine: {platform.platform()}, {os.cpu_count()} cpus, python {platform.python_version()}"
-    )
+    print(f"machine: {machine()}")
     print(f"command: {' '.join(sys.argv)}")
     base = load_scenario("implant-fig8")
     plan = implant_fig8_plan(base)

@@ -1,9 +1,12 @@
 """Set-up shared by the benchmark scripts: one BLAS thread and one pinned core, so that times
-are comparable from run to run. Import it before numpy (it sets the thread variables)."""
+are comparable from run to run, and the description of the machine they ran on. Import it
+before numpy (it sets the thread variables)."""
 
 from __future__ import annotations
 
 import os
+import platform
+from pathlib import Path
 
 for _variable in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_variable, "1")
@@ -17,3 +20,22 @@ def pin_one_core() -> str:
         return f"pinned to CPU {cpu}"
     except (AttributeError, OSError):
         return "not pinned"
+
+
+def cpu_model() -> str:
+    """The CPU's model name from /proc/cpuinfo, else ``platform.processor()``."""
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or platform.machine()
+
+
+def machine() -> str:
+    """Platform, CPU, CPU count and Python version."""
+    return (
+        f"{platform.platform()}, {cpu_model()}, {os.cpu_count()} CPUs, "
+        f"Python {platform.python_version()}"
+    )

@@ -26,7 +26,7 @@ A run of some sections replaces only those sections of an existing ``results.md`
 
 from __future__ import annotations
 
-from one_core import pin_one_core  # first: one BLAS thread before numpy loads
+from one_core import cpu_model, machine, pin_one_core  # first: one BLAS thread
 
 # isort: split
 import argparse
@@ -122,17 +122,6 @@ def progress(section: str, message: str) -> None:
     print(f"[{time.strftime('%H:%M:%S')}] {section}: {message}", file=sys.stderr, flush=True)
 
 
-def cpu_model() -> str:
-    """The CPU's model name from /proc/cpuinfo, else ``platform.processor()``."""
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or platform.machine()
-
-
 def git_commit() -> str:
     """The checkout's short commit (read-only git calls), ``+ changes`` if the tree is dirty."""
     try:
@@ -143,14 +132,6 @@ def git_commit() -> str:
     except OSError:
         return "unknown"
     return f"{commit or 'unknown'}{' + uncommitted changes' if dirty.returncode else ''}"
-
-
-def machine() -> str:
-    """Platform, CPU, CPU count and Python version."""
-    return (
-        f"{platform.platform()}, {cpu_model()}, {os.cpu_count()} CPUs, "
-        f"Python {platform.python_version()}"
-    )
 
 
 def seed_text(seeds: Sequence[int]) -> str:

@@ -1,5 +1,6 @@
 """Benchmark of the stage-1 RRT: success and time on every built-in scenario, and Table I.
 
+The process runs on one pinned core with one BLAS thread (the paper's times are for one core).
 For each scenario and seed the RRT plans every ribbon; a run succeeds when every ribbon is
 solved and the plan passes the dense verifier (:func:`ribbonplan.verify.verify_plan`). Times
 are the planner's own (verification excluded), in seconds. The paper's Table I row for the
@@ -14,14 +15,13 @@ Run from the repository root, e.g.::
 from __future__ import annotations
 
 import argparse
-import os
-import platform
 import shlex
 import statistics
 import sys
 from collections.abc import Sequence
 from dataclasses import dataclass
 
+from one_core import machine, pin_one_core  # first: one BLAS thread before numpy loads
 from paper_table import PAPER_RRT
 
 from ribbonplan.io.scenario import builtin_scenarios, load_scenario
@@ -123,9 +123,9 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the benchmark; returns the exit code."""
     args = build_parser().parse_args(argv)
+    pinned = pin_one_core()
     print(f"command: {shlex.join([sys.executable, *sys.argv])}")
-    print(f"machine: {platform.platform()}, {platform.processor() or platform.machine()}, "
-          f"{os.cpu_count()} CPUs, Python {platform.python_version()}")  # fmt: skip
+    print(f"machine: {machine()} ({pinned})")
     names = builtin_scenarios() if args.scenarios is None else args.scenarios
     if names:
         scenario_table(names, args.seeds, args.time_limit)

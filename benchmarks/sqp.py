@@ -15,12 +15,10 @@ Runs on one core (BLAS threads 1, the process pinned to one CPU where the OS all
 
 from __future__ import annotations
 
-from one_core import pin_one_core  # first: one BLAS thread before numpy loads
+from one_core import machine, pin_one_core  # first: one BLAS thread before numpy loads
 
 # isort: split
 import argparse
-import os
-import platform
 import sys
 import time
 from pathlib import Path
@@ -179,10 +177,7 @@ def main() -> None:
     )
     args = parser.parse_args()
     pinned = pin_one_core()
-    print(
-        f"machine: {platform.platform()}, {platform.processor() or platform.machine()}, "
-        f"{os.cpu_count()} cpus ({pinned}), python {platform.python_version()}"
-    )
+    print(f"machine: {machine()} ({pinned})")
     print(f"command: {' '.join([sys.executable, *sys.argv])}")
     rrt_settings = RRTSettings(seed=0, time_limit=args.rrt_time_limit)
     started = time.perf_counter()

@@ -9,12 +9,12 @@ arc, then runs to the base), so the figure does not depend on the planner.
 from __future__ import annotations
 
 import argparse
-import os
-import platform
 import statistics
 import sys
 import time
 from pathlib import Path
+
+from one_core import machine
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
@@ -28,9 +28,7 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=5, help="timed runs (default 5)")
     parser.add_argument("--channels", type=int, default=6, help="channels per ribbon (6)")
     args = parser.parse_args()
-    print(
-        f"machine: {platform.platform()}, {os.cpu_count()} cpus, python {platform.python_version()}"
-    )
+    print(f"machine: {machine()}")
     print(f"command: {' '.join(sys.argv)}")
     problem = load_scenario("implant-fig8", channels=args.channels)
     plan = implant_fig8_plan(problem)
