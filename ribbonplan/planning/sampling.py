@@ -46,8 +46,11 @@ MAX_EMPTY_BATCHES = 20
 #: Probability that a sampled turn or twist is exactly zero. Uniform draws alone spend about
 #: half the bound on every step and exhaust the total curvature long before the entry.
 ZERO_PROBABILITY = 0.25
-#: Probability that a sampled twist is the one turning the normal towards the target.
-STEER_PROBABILITY = 0.5
+#: Probability that a sampled twist is the one turning the normal towards the target (when
+#: there is one; the rest are zero or uniform). Random twists spend the torsion budget: 0.65
+#: instead of 0.5 cut narrow-passage's iterations by a quarter (seeds 30..229) for 7-12% more on
+#: homotopy and two-walls (seeds 0..99), which need far fewer.
+STEER_PROBABILITY = 0.65
 #: The twist towards the target keeps the sign of the node's last twist when that way round is
 #: at most this much (rad) longer than a quarter turn (so that twisting does not dither).
 TWIST_HYSTERESIS = 1.0
