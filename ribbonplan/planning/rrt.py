@@ -9,10 +9,10 @@ An iteration draws a target point (:mod:`.sampling`) and picks the node nearest 
 reachability-guided distance: the paper's arc length (:func:`reachability_distance`) plus
 the straight run the node needs first to twist its normal into the arc's plane
 (:func:`twist_lead`, :data:`TWIST_AWARE`). From that node it samples ``K`` step controls
-within the bounds (the twist of half of them turning the normal towards the point),
-integrates them at once and keeps the one ending closest to the point one step along the
-reachability arc (:func:`~.sampling.arc_point`); the edge joins the tree when its swept
-volume keeps its clearance (:mod:`.validity`).
+within the bounds (the twist of most of them turning the normal towards the point, see
+:data:`~.sampling.STEER_PROBABILITY`), integrates them at once and keeps the one ending
+closest to the point one step along the reachability arc (:func:`~.sampling.arc_point`);
+the edge joins the tree when its swept volume keeps its clearance (:mod:`.validity`).
 
 Additions to the paper's algorithm, each measured with ``benchmarks/rrt.py``:
 
@@ -792,7 +792,7 @@ class _RibbonPlanner:
         """Up to ``count`` extensions from ``node`` towards ``point``, not yet checked.
 
         Towards a free-space target each extension aims one step along the reachability arc,
-        and half the sampled twists turn the normal towards the target; towards an entry target
+        and most sampled twists turn the normal towards the target; towards an entry target
         (a connect) it aims at the target itself (turn to face it, then go straight) and does
         not steer the twist, which would only spend torsion. The run stops early when a step
         crosses the entry plane (kept apart as ``crossing``), when a free-space target is
