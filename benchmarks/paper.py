@@ -62,6 +62,7 @@ from ribbonplan.errors import ScenarioError  # noqa: E402
 from ribbonplan.evaluation.baseline import PLANNING_MARGIN, run_baseline  # noqa: E402
 from ribbonplan.evaluation.coverage import Coverage, coverage  # noqa: E402
 from ribbonplan.export.view import draw_plan  # noqa: E402
+from ribbonplan.io.files import write_atomically  # noqa: E402
 from ribbonplan.io.scenario import load_scenario  # noqa: E402
 from ribbonplan.plan import Plan  # noqa: E402
 from ribbonplan.planning import RRTResult, RRTSettings, plan_rrt  # noqa: E402
@@ -115,6 +116,11 @@ class Context:
     def figures(self) -> Path:
         """The folder of the figures."""
         return self.out / "figures"
+
+
+def save_figure(figure: Figure, path: Path) -> None:
+    """Write ``figure`` as a PNG to ``path`` atomically (a failed run leaves the old one)."""
+    write_atomically(path, lambda temporary: figure.savefig(temporary, dpi=DPI, format="png"))
 
 
 def progress(section: str, message: str) -> None:
@@ -270,8 +276,7 @@ def write_panels(path: Path, panels: Sequence[Panel], title: str, columns: int =
     figure.suptitle(title, fontsize=11, y=0.995)
     top = 1 - 0.95 / (5.0 * rows + 0.4)
     figure.subplots_adjust(left=0.02, right=0.98, bottom=0.06 / rows, top=top, hspace=0.3)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    figure.savefig(path, dpi=DPI, format="png")
+    save_figure(figure, path)
     return path
 
 
@@ -799,8 +804,7 @@ def table1_plot(context: Context, rows: Sequence[TableRow]) -> Path:
     axes.legend(fontsize=8)
     figure.tight_layout()
     path = context.figures / "table1-times.png"
-    path.parent.mkdir(parents=True, exist_ok=True)
-    figure.savefig(path, dpi=DPI, format="png")
+    save_figure(figure, path)
     return path
 
 
@@ -1084,8 +1088,7 @@ def coverage_plot(context: Context, ribbons: dict, single: dict) -> Path:
     axes.legend(fontsize=7, loc="lower right")
     figure.tight_layout()
     path = context.figures / "coverage.png"
-    path.parent.mkdir(parents=True, exist_ok=True)
-    figure.savefig(path, dpi=DPI, format="png")
+    save_figure(figure, path)
     return path
 
 
@@ -1561,9 +1564,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             progress(key, f"done in {took:.0f} s")
     elapsed = time.perf_counter() - started
     path = context.out / "results.md"
-    path.parent.mkdir(parents=True, exist_ok=True)
     text = assemble(path, header(context, list(sections), elapsed), sections)
-    path.write_text(text, encoding="utf-8")
+    write_atomically(path, lambda temporary: temporary.write_text(text, encoding="utf-8"))
     progress("paper", f"wrote {path} in {elapsed / 60:.1f} min")
     return 0
 

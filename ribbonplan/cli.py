@@ -367,8 +367,7 @@ def run_plan(args: argparse.Namespace) -> int:
         )
     except ValueError as error:
         raise InputError("options", str(error)) from error
-    console = Console(stderr=True, quiet=args.quiet)
-    show_progress = not args.quiet and console.is_terminal
+    console, show_progress = _planner_console(args)
     rrt = None
     if args.init == "rrt" or args.stage == "rrt":
         with _planner_progress(console, enabled=show_progress) as progress:
@@ -387,9 +386,7 @@ def run_plan(args: argparse.Namespace) -> int:
             f"{optimized.objective:.4g} rad^2 ({optimized.status})"
         )
         plan = optimized.to_plan(problem)
-    plan = verified_plan(problem, plan)
-    write_plan(plan, args.out)
-    print_plan_summary(plan, console)
+    plan = _write_verified(problem, plan, args.out, console)
     console.print("; ".join(stages), markup=False, highlight=False)
     console.print(f"plan written to {args.out} ({plan.status})", markup=False, highlight=False)
     return EXIT_OK if plan.status == SOLVED else EXIT_NOT_SOLVED
@@ -399,8 +396,7 @@ def run_baseline_command(args: argparse.Namespace) -> int:
     """``ribbonplan baseline SCENARIO --out DIR``: derive the single-channel scenario, plan
     it with the RRT in the chosen order, write both (``DIR/<name>-single.yaml``/``.json``)."""
     problem = load_scenario(args.scenario, channels=args.channels)
-    console = Console(stderr=True, quiet=args.quiet)
-    show_progress = not args.quiet and console.is_terminal
+    console, show_progress = _planner_console(args)
     with _planner_progress(console, enabled=show_progress) as progress:
         try:
             run = run_baseline(
@@ -409,9 +405,7 @@ def run_baseline_command(args: argparse.Namespace) -> int:
             )  # fmt: skip
         except ValueError as error:
             raise InputError("options", str(error)) from error
-    plan = verified_plan(run.problem, run.plan)
-    write_plan(plan, run.plan_path)
-    print_plan_summary(plan, console)
+    plan = _write_verified(run.problem, run.plan, run.plan_path, console)
     solved = sum(ribbon.status == SOLVED for ribbon in plan.ribbons)
     console.print(
         f"RRT {run.rrt.time:.2f} s: {solved} of {len(plan.ribbons)} channels solved; "
@@ -420,6 +414,22 @@ def run_baseline_command(args: argparse.Namespace) -> int:
         highlight=False,
     )
     return EXIT_OK if plan.status == SOLVED else EXIT_NOT_SOLVED
+
+
+def _planner_console(args: argparse.Namespace) -> tuple[Console, bool]:
+    """The stderr console of a planning command (silent with ``-q``) and whether it shows
+    live progress (only on a terminal)."""
+    console = Console(stderr=True, quiet=args.quiet)
+    return console, not args.quiet and console.is_terminal
+
+
+def _write_verified(problem: Problem, plan: Plan, path: Path, console: Console) -> Plan:
+    """Verify ``plan`` (:func:`verified_plan`), write it atomically to ``path`` and print its
+    summary; the plan as written."""
+    plan = verified_plan(problem, plan)
+    write_plan(plan, path)
+    print_plan_summary(plan, console)
+    return plan
 
 
 def verified_plan(problem: Problem, plan: Plan) -> Plan:

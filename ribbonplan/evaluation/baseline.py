@@ -35,7 +35,7 @@ import numpy as np
 import yaml
 
 from ribbonplan.io.files import write_atomically
-from ribbonplan.io.scenario import load_scenario
+from ribbonplan.io.scenario import load_scenario, mesh_folder
 from ribbonplan.plan import Plan
 from ribbonplan.planning import RRTResult, RRTSettings, plan_rrt
 from ribbonplan.planning.rrt import Progress
@@ -144,7 +144,7 @@ def derive_single_channel(
         for spec, raw in zip(problem.ribbons, document["ribbons"], strict=True)
         for ribbon in _split_ribbon(raw, spec.start, spec.channel_offsets())
     ]
-    source_dir = problem.source.parent if problem.source is not None else Path.cwd()
+    source_dir = mesh_folder(problem.source)
     for shape in _shapes(document):
         _rebase_meshes(shape, source_dir, mesh_base)
     return document

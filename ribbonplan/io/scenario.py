@@ -111,9 +111,15 @@ def load_scenario(source: str | Path, channels: int | None = None) -> Problem:
     return build_problem(parse_scenario(data), path)
 
 
+def mesh_folder(path: Path | None) -> Path:
+    """The folder that relative mesh paths of the scenario file at ``path`` are read from: the
+    file's own folder, or the working directory for a scenario built in memory (None)."""
+    return path.parent if path is not None else Path.cwd()
+
+
 def build_problem(scenario: Scenario, path: Path | None) -> Problem:
     """Build the geometry of a validated scenario and check it (see module docstring)."""
-    base_dir = path.parent if path is not None else Path.cwd()
+    base_dir = mesh_folder(path)
     implant = build_shape(scenario.implant, "implant", base_dir)
     entry = EntryRegion.from_model(scenario.entry)
     _check_entry_on_boundary(entry, implant.mesh)
