@@ -112,18 +112,23 @@ def step_transform(steps: ArrayLike) -> Array:
     """
     steps = _last_axis("steps", steps, 3)
     s, k, w = steps[..., 0], steps[..., 1], steps[..., 2]
-    kk, ww = k * k, w * w
+    kk, ww, wk = k * k, w * w, w * k
     a, b, c = lie.rodrigues_coefficients(kk + ww)
-    ak, aw, bk, ck = a * k, a * w, b * k, c * k
-    bkw = bk * w
-    zero = np.zeros_like(s)
-    entries = (
-        1.0 - bk * k, -ak, bkw, s * (1.0 - ck * k),
-        ak, 1.0 - b * (kk + ww), -aw, s * bk,
-        bkw, aw, 1.0 - b * ww, s * ck * w,
-        zero, zero, zero, zero + 1.0,
-    )  # fmt: skip
-    return np.stack(entries, axis=-1).reshape(*steps.shape[:-1], 4, 4)
+    X = np.zeros((*steps.shape[:-1], 4, 4))
+    X[..., 0, 0] = 1.0 - b * kk
+    X[..., 0, 1] = -a * k
+    X[..., 0, 2] = b * wk
+    X[..., 1, 0] = a * k
+    X[..., 1, 1] = 1.0 - b * (kk + ww)
+    X[..., 1, 2] = -a * w
+    X[..., 2, 0] = b * wk
+    X[..., 2, 1] = a * w
+    X[..., 2, 2] = 1.0 - b * ww
+    X[..., 0, 3] = s * (1.0 - c * kk)
+    X[..., 1, 3] = s * b * k
+    X[..., 2, 3] = s * c * wk
+    X[..., 3, 3] = 1.0
+    return X
 
 
 def _check_delta(delta: float) -> float:
