@@ -84,16 +84,14 @@ def build_parser() -> argparse.ArgumentParser:
     verify = commands.add_parser(
         "verify", parents=[common], help="check a plan against every rule of the contract"
     )
-    _scenario_arguments(verify)
-    verify.add_argument("plan", metavar="PLAN", help="plan file (ribbonplan/plan-1 JSON)")
+    _scenario_arguments(verify, plan_file=True)
     verify.add_argument("--json", action="store_true", help="print the report as JSON")
     verify.set_defaults(run=run_verify)
 
     cover = commands.add_parser(
         "coverage", parents=[common], help="tumour coverage by the dwell points of a plan"
     )
-    _scenario_arguments(cover)
-    cover.add_argument("plan", metavar="PLAN", help="plan file (ribbonplan/plan-1 JSON)")
+    _scenario_arguments(cover, plan_file=True)
     cover.add_argument(
         "--eps",
         type=float,
@@ -117,8 +115,7 @@ def build_parser() -> argparse.ArgumentParser:
         parents=[common],
         help="write STL solids, 3D Slicer markups, channels.csv and the viewer for a plan",
     )
-    _scenario_arguments(export)
-    export.add_argument("plan", metavar="PLAN", help="plan file (ribbonplan/plan-1 JSON)")
+    _scenario_arguments(export, plan_file=True)
     export.add_argument("--out", required=True, metavar="DIR", help="folder to write into")
     export.add_argument(
         "--lumen",
@@ -132,8 +129,7 @@ def build_parser() -> argparse.ArgumentParser:
     view = commands.add_parser(
         "view", parents=[common], help="write an interactive 3D page and/or a picture of a plan"
     )
-    _scenario_arguments(view)
-    view.add_argument("plan", metavar="PLAN", help="plan file (ribbonplan/plan-1 JSON)")
+    _scenario_arguments(view, plan_file=True)
     view.add_argument(
         "--html",
         metavar="F",
@@ -246,10 +242,13 @@ def _baseline_arguments(parser: argparse.ArgumentParser) -> None:
     _quiet_argument(parser)
 
 
-def _scenario_arguments(parser: argparse.ArgumentParser) -> None:
+def _scenario_arguments(parser: argparse.ArgumentParser, plan_file: bool = False) -> None:
+    """SCENARIO (and, with ``plan_file``, PLAN after it) and ``--channels``."""
     parser.add_argument(
         "scenario", metavar="SCENARIO", help="scenario file (YAML/JSON) or built-in name"
     )
+    if plan_file:
+        parser.add_argument("plan", metavar="PLAN", help="plan file (ribbonplan/plan-1 JSON)")
     parser.add_argument(
         "--channels", type=int, metavar="N", help="replace every ribbon's channel count by N"
     )
