@@ -42,6 +42,18 @@ def test_piece_and_dwell_volumes():
     assert dwell.bounds[0][0] == pytest.approx(-10.0) and dwell.bounds[1][0] == pytest.approx(0.0)
 
 
+def test_piece_vertices_of_many_chains_at_once_equal_each_chain_alone():
+    chains = np.stack(
+        [integrate(np.eye(4), np.array([[2.0, k, w], [1.5, -w, k]])) for k, w in
+         [(0.1, 0.0), (0.0, 0.05), (-0.08, 0.03)]],
+        axis=1,
+    )  # (3 poses, 3 chains, 4, 4)  # fmt: skip
+    batched = piece_vertices(chains, WIDTH, THICKNESS)
+    assert batched.shape == (2, 3, 8, 3)
+    for c in range(3):
+        np.testing.assert_array_equal(batched[:, c], piece_vertices(chains[:, c], WIDTH, THICKNESS))
+
+
 def test_dense_sweep_spacing_and_step_indices():
     steps = np.array([[2.0, 0.1, 0.02], [0.35, 0.0, 0.0], [1.0, -0.05, 0.0]])
     poses = integrate(np.eye(4), steps)

@@ -31,9 +31,10 @@ def cross_section_corners(poses: np.ndarray, width: float, thickness: float) -> 
 
 
 def piece_vertices(poses: np.ndarray, width: float, thickness: float) -> np.ndarray:
-    """Vertices (N-1, 8, 3) of the hulls of consecutive cross-sections of ``poses`` (N, 4, 4)."""
+    """Vertices (N-1, ..., 8, 3) of the hulls of consecutive cross-sections of ``poses``
+    (N, ..., 4, 4), in mm: along the first axis, each chain of the other axes on its own."""
     corners = cross_section_corners(poses, width, thickness)
-    return np.concatenate([corners[:-1], corners[1:]], axis=1)
+    return np.concatenate([corners[:-1], corners[1:]], axis=-2)
 
 
 def dwell_end_pose(ribbon: RibbonSpec) -> np.ndarray:

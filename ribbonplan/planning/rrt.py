@@ -57,7 +57,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from ribbonplan.geometry.entry import EntryRegion
-from ribbonplan.geometry.ribbon import cross_section_corners, dwell_vertices, piece_vertices
+from ribbonplan.geometry.ribbon import dwell_vertices, piece_vertices
 from ribbonplan.io.schema import Limits
 from ribbonplan.kinematics import propagate
 from ribbonplan.plan import FAILED, Plan, RibbonPlan
@@ -882,10 +882,8 @@ class _RibbonPlanner:
         poses = self.tree.poses[nodes]
         ahead = poses.copy()  # straight steps: the frames move along their tangents
         ahead[:, :3, 3] += LOOKAHEAD * poses[:, :3, 0]
-        width, thickness = self.spec.width, self.spec.thickness
-        near = cross_section_corners(poses, width, thickness)
-        far = cross_section_corners(ahead, width, thickness)
-        vertices = np.concatenate([near, far], axis=1)  # (k, 8, 3)
+        pairs = np.stack([poses, ahead])  # (2, k, 4, 4): k chains of one piece
+        vertices = piece_vertices(pairs, self.spec.width, self.spec.thickness)[0]
         self.queries += len(nodes)
         blocked = self.shared.checker.blocked(vertices, np.zeros(len(nodes)), self.index)
         self.tree.domain[nodes[blocked]] = DOMAIN_RADIUS**2
