@@ -261,10 +261,28 @@ def test_garg_plan_passes_verify_against_its_own_scenario(tmp_path, capsys):
 
 
 def test_protocol_reports_groups_that_do_not_fit_whatever_the_workers():
-    from benchmarks.paper.experiments import ProtocolTask, protocol_task
+    from benchmarks.paper.protocol import ProtocolTask, protocol_task
 
     tasks = [ProtocolTask("implant-fig8", c, "garg", "farthest", 0, False) for c in (6, 7)]
     serial = map_ordered(protocol_task, tasks, workers=1)
     assert [r["fits"] for r in serial] == [False, False]
     assert "overlaps" in serial[0]["reason"] and serial[0]["channels"] == 6
     assert map_ordered(protocol_task, tasks, workers=2) == serial
+
+
+def test_the_ablation_lifts_only_the_total_curvature_bound_and_never_to_a_binding_one(tmp_path):
+    from benchmarks.paper.constants import LIFTED_TOTAL_CURVATURE
+    from benchmarks.paper.protocol import lift_total_curvature
+
+    problem = load_scenario("implant-fig8", channels=1)
+    path = write_single_channel_scenario(problem, tmp_path, method="garg")
+    before = load_scenario(path).limits
+    lift_total_curvature(path, 20000)
+    after = load_scenario(path).limits
+    assert after.max_total_curvature == LIFTED_TOTAL_CURVATURE
+    assert after.model_dump(exclude={"max_total_curvature"}) == before.model_dump(
+        exclude={"max_total_curvature"}
+    )
+    per_step = after.max_curvature * after.max_step
+    with pytest.raises(ValueError, match="could reach the lifted"):
+        lift_total_curvature(path, math.ceil(LIFTED_TOTAL_CURVATURE / per_step))

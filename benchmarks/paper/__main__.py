@@ -13,9 +13,10 @@ from pathlib import Path
 from benchmarks.paper import __doc__ as package_doc
 
 from .constants import EXPERIMENTS, SECTIONS
-from .experiments import EXPERIMENT_RUNS, Config, progress
+from .experiments import Config, progress
 from .rawfiles import ROOT, read_results, run_info, write_experiment
 from .report import write_report
+from .runs import EXPERIMENT_RUNS
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -39,10 +40,11 @@ def build_parser() -> argparse.ArgumentParser:
     add("--experiments", nargs="+", choices=list(EXPERIMENTS), default=None,
         help="run these experiments (default all; overrides --sections)")  # fmt: skip
     add("--workers", type=int, default=1,
-        help="processes running the protocol's tasks (default 1: in this process, pinned to "
-        "one core; more leave the processes unpinned); results do not depend on it")  # fmt: skip
+        help="processes running the tasks of the protocol and the ablation (default 1: in "
+        "this process, pinned to one core; more leave the processes unpinned); results do not "
+        "depend on it")  # fmt: skip
     add("--scheduler", default=None, metavar="ADDRESS",
-        help="run the protocol's tasks on this Dask scheduler instead")  # fmt: skip
+        help="run those tasks on this Dask scheduler instead")  # fmt: skip
     add("--from-results", type=Path, default=None, metavar="DIR",
         help="run nothing: make results.md and the figures in OUT from the raw results "
         "in DIR")  # fmt: skip

@@ -42,6 +42,7 @@ EXPERIMENTS = (
     "homotopy",
     "multistart",
     "protocol",
+    "ablation",
 )
 #: The report's sections and the experiments each is written from.
 SECTIONS = {
@@ -50,7 +51,7 @@ SECTIONS = {
     "coverage": ("coverage", "baseline"),
     "narrow": ("narrow", "slots"),
     "homotopy": ("homotopy", "multistart"),
-    "protocol": ("protocol",),
+    "protocol": ("protocol", "ablation"),
 }
 
 #: The protocol (ribbons against both single-channel baselines): its scenarios, channels per
@@ -63,3 +64,15 @@ PROTOCOL_METHODS = ("ribbons", "ribbonplan", "garg")
 PROTOCOL_ITERATIONS = 2000
 #: Channels per group whose plans (the first seed) are kept for Fig. 9 (a)-(c).
 PROTOCOL_FIGURE_CHANNELS = (3, 6)
+#: The ablation of the Garg baseline, which asks why plain Algorithm 1 reaches so few dwell
+#: segments where nothing is crowded: its channels per group, planning order and variants,
+#: each ``(RRT iterations per channel, whether the total curvature bound is lifted)``.
+ABLATION_CHANNELS = 1
+ABLATION_ORDER = "farthest"
+ABLATION_VARIANTS = {
+    "as in the protocol": (PROTOCOL_ITERATIONS, False),
+    "total curvature bound lifted": (PROTOCOL_ITERATIONS, True),
+    "10x the iterations": (10 * PROTOCOL_ITERATIONS, False),
+}
+#: The lifted total curvature bound (rad); never binding (checked against the iterations).
+LIFTED_TOTAL_CURVATURE = 1.0e6

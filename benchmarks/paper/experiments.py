@@ -2,9 +2,9 @@
 
 ``fig5``, ``fig6``, ``fig7`` (no-obstacle, two-walls, multi-ribbon), ``table1`` (Fig. 8 and
 Table I, implant-fig8 with 1..6 channels per ribbon), ``coverage`` (the ribbons' coverage,
-Sec. VII-B), ``baseline`` (single channels, Fig. 9), ``narrow`` (Fig. 10), ``homotopy``
-(Fig. 11) and ``protocol`` (ribbons against both single-channel baselines on two implants,
-1..7 channels per group, its tasks through :func:`ribbonplan.parallel.map_ordered`).
+Sec. VII-B), ``baseline`` (single channels, Fig. 9), ``narrow`` and ``slots`` (Fig. 10),
+``homotopy`` and ``multistart`` (Fig. 11); the protocol and its ablation are in
+:mod:`.protocol`, and :data:`.runs.EXPERIMENT_RUNS` names them all.
 Every run's record holds the raw numbers; the plans are kept for the runs the figures draw
 (:func:`.aggregate.figure_seeds`). Lengths mm, angles rad, times s.
 """
@@ -12,7 +12,6 @@ Every run's record holds the raw numbers; the plans are kept for the runs the fi
 from __future__ import annotations
 
 import itertools
-import math
 import sys
 import tempfile
 import time
@@ -34,15 +33,12 @@ from ribbonplan.dose.dwells import (
     DEFAULT_STEP,
 )
 from ribbonplan.errors import ScenarioError
-from ribbonplan.evaluation.baseline import BASELINE_METHODS, run_baseline
+from ribbonplan.evaluation.baseline import run_baseline
 from ribbonplan.evaluation.coverage import coverage
 from ribbonplan.evaluation.dose import plan_dose
 from ribbonplan.geometry.ribbon import SOURCE_LENGTH
 from ribbonplan.io.plan import plan_to_dict
 from ribbonplan.io.scenario import load_scenario
-from ribbonplan.parallel import map_ordered
-from ribbonplan.pipeline import mark_failed
-from ribbonplan.pipeline import run as run_pipeline
 from ribbonplan.planning.rrt import RRTSettings
 from ribbonplan.plans import Plan
 from ribbonplan.problem import Problem
@@ -58,11 +54,6 @@ from .constants import (
     MODES,
     MULTISTART_STARTS,
     ORDERS,
-    PROTOCOL_CHANNELS,
-    PROTOCOL_FIGURE_CHANNELS,
-    PROTOCOL_ITERATIONS,
-    PROTOCOL_METHODS,
-    PROTOCOL_SCENARIOS,
     TABLE_CHANNELS,
 )
 
@@ -457,155 +448,3 @@ def multistart(config: Config) -> dict[str, Any]:
         "plane_z": HOMOTOPY_Z,
         "runs": [multistart_run(problem, config, seed) for seed in config.limit_seeds],
     }
-
-
-# --------------------------------------------------------------------------- protocol
-
-
-@dataclass(frozen=True)
-class ProtocolTask:
-    """One run of the protocol: a method on a scenario with ``channels`` per dwell group.
-
-    Attributes:
-        scenario: a built-in scenario's name.
-        channels: channels per dwell group.
-        method: one of :data:`PROTOCOL_METHODS`.
-        order: the baselines' planning order (``None`` for the ribbons).
-        seed: the RRT's seed.
-        keep_plan: whether the record keeps the plan (for Fig. 9).
-    """
-
-    scenario: str
-    channels: int
-    method: str
-    order: str | None
-    seed: int
-    keep_plan: bool
-
-
-def protocol_tasks(seeds: Sequence[int]) -> list[ProtocolTask]:
-    """Every task of the protocol, the single-channel ones (the costlier) first."""
-    cases = [(method, order) for method in BASELINE_METHODS for order in ORDERS]
-    cases.append(("ribbons", None))
-    return [
-        ProtocolTask(
-            name,
-            channels,
-            method,
-            order,
-            seed,
-            seed == seeds[0] and channels in PROTOCOL_FIGURE_CHANNELS,
-        )
-        for method, order in cases
-        for name in PROTOCOL_SCENARIOS
-        for channels in reversed(PROTOCOL_CHANNELS)
-        for seed in seeds
-    ]
-
-
-def protocol_plan(task: ProtocolTask, problem: Problem, folder: Path) -> tuple[Problem, Plan]:
-    """The task's planned scenario (the derived one for a baseline) and its verified plan
-    (ribbons that fail the verifier marked failed), with :data:`PROTOCOL_ITERATIONS` RRT
-    iterations per ribbon or channel and no time limit.
-
-    Raises:
-        ScenarioError: a baseline's derived scenario does not load (it does not fit).
-    """
-    budget = dict(seed=task.seed, time_limit=math.inf, max_iterations=PROTOCOL_ITERATIONS)
-    if task.method == "ribbons":
-        return problem, run_pipeline(problem, rrt=RRTSettings(**budget)).plan
-    single = run_baseline(problem, folder, order=task.order, method=task.method, **budget)
-    return single.problem, mark_failed(single.problem, single.plan)
-
-
-def protocol_task(task: ProtocolTask) -> dict[str, Any]:
-    """One task's raw record: whether the scenario fits (and why not), the channels reached
-    (dwell segments of solved ribbons) of all, coverage, dose and the planning seconds."""
-    record: dict[str, Any] = {
-        "scenario": task.scenario, "channels": task.channels, "method": task.method,
-        "order": task.order, "seed": task.seed,
-    }  # fmt: skip
-    begun = time.perf_counter()
-    try:
-        original = load_scenario(task.scenario, channels=task.channels)
-        with tempfile.TemporaryDirectory(prefix="ribbonplan-protocol-") as folder:
-            problem, plan = protocol_plan(task, original, Path(folder))
-    except ScenarioError as error:
-        # without the file: the derived scenario is a temporary one
-        return {**record, "fits": False, "reason": str(type(error)(error.field, error.problem))}
-    widths = {spec.name: spec.channels for spec in problem.ribbons}
-    reached = sum(widths[r.name] for r in plan.ribbons if records.solved(r))
-    record.update(
-        fits=True,
-        segments=sum(widths.values()),
-        reached=reached,
-        verified=verified(problem, plan),
-        seconds=time.perf_counter() - begun,
-        coverage=coverage_record(problem, plan),
-        dose=dose_record(problem, plan) if reached else None,
-    )
-    if task.keep_plan:
-        record["plan"] = plan_to_dict(plan)
-    return record
-
-
-def protocol_line(task: ProtocolTask, record: dict[str, Any]) -> str:
-    """The progress line of one finished task."""
-    case = f"{task.method}{f' {task.order}-first' if task.order else ''}"
-    where = f"{task.scenario}, {task.channels} per group, seed {task.seed}"
-    if not record["fits"]:
-        return f"{case}, {where}: does not fit"
-    return (
-        f"{case}, {where}: {record['reached']}/{record['segments']} dwell segments reached, "
-        f"{record['seconds']:.0f} s"
-    )
-
-
-def protocol(config: Config) -> dict[str, Any]:
-    """The paper's protocol and its control: ribbons and both single-channel baselines (both
-    orders) on :data:`PROTOCOL_SCENARIOS` with :data:`PROTOCOL_CHANNELS` per group, every
-    seed; the tasks run through :func:`ribbonplan.parallel.map_ordered` (``config.workers``
-    processes or ``config.scheduler``), so the records do not depend on where they ran."""
-    tasks = protocol_tasks(config.seeds)
-
-    def report(index: int, record: dict[str, Any]) -> None:
-        progress("protocol", f"[{index + 1}/{len(tasks)}] {protocol_line(tasks[index], record)}")
-
-    found = map_ordered(protocol_task, tasks, config.workers, config.scheduler, on_result=report)
-    return {
-        "experiment": "protocol",
-        "scenarios": list(PROTOCOL_SCENARIOS),
-        "settings": {
-            **settings(
-                config,
-                config.seeds,
-                attempts_baselines=1,
-                margin=SINGLE_CHANNEL_MARGIN,
-                dose=DOSE_SETTINGS,
-            ),
-            "time_limit": None,
-            "max_iterations": PROTOCOL_ITERATIONS,
-            "channels": list(PROTOCOL_CHANNELS),
-            "methods": list(PROTOCOL_METHODS),
-            "workers": config.workers,
-            "scheduler": config.scheduler,
-        },
-        "tumours": {name: tumours(load_scenario(name)) for name in PROTOCOL_SCENARIOS},
-        "runs": found,
-    }
-
-
-#: Every experiment by name, in the report's order.
-EXPERIMENT_RUNS: dict[str, Callable[[Config], dict[str, Any]]] = {
-    "fig5": fig5,
-    "fig6": fig6,
-    "fig7": fig7,
-    "table1": table1,
-    "coverage": coverage_plans,
-    "baseline": baseline,
-    "narrow": narrow,
-    "slots": slots,
-    "homotopy": homotopy,
-    "multistart": multistart,
-    "protocol": protocol,
-}

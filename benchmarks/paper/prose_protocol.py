@@ -10,7 +10,9 @@ from typing import Any
 
 from . import figures_protocol as figures
 from . import protocol_view as view
+from .aggregate import median
 from .constants import EPS_HEADLINE, PAPER_COVERAGE
+from .prose_ablation import ablation_block
 from .text import figure_link, percent, run_note, seed_text, spread, table
 
 PROTOCOL_INTRO = (
@@ -145,7 +147,10 @@ def section_protocol(results: dict[str, dict[str, Any]], out: Path) -> str | Non
         parts += scenario_block(raw, name)
     parts.append(figure_link(out, figures.counts_plot(raw, folder), "Coverage and V100 by count"))
     parts += [figure_link(out, path, "Fig. 9 redrawn") for path in figures.fig9(raw, folder)]
-    parts.append(discussion(raw))
+    ablation = results.get("ablation")
+    if ablation is not None:
+        parts += ablation_block(ablation)
+    parts.append(discussion(raw, ablation is not None))
     return "\n\n".join(parts)
 
 
@@ -158,14 +163,9 @@ def best_single(grouped: dict[view.Case, view.Records], method: str) -> view.Cas
         fitting = [c for c, entries in records.items() if any(r["fits"] for r in entries)]
         top = max(fitting, default=0)
         reached = -view.unreached(records[top]) if top else -math.inf
-        return median_of(view.feasible_maxima(records)), reached
+        return median(view.feasible_maxima(records)), reached
 
     return max((case for case in grouped if case[0] == method), key=score)
-
-
-def median_of(values: list[int]) -> float:
-    """The median of counts (0 when empty)."""
-    return float(sorted(values)[len(values) // 2]) if values else 0.0
 
 
 def summary(grouped: dict[view.Case, view.Records], case: view.Case) -> dict[str, Any]:
@@ -178,7 +178,7 @@ def summary(grouped: dict[view.Case, view.Records], case: view.Case) -> dict[str
     entries = [r for r in records.get(top, []) if r["fits"]]
     return {
         "label": view.case_label(case),
-        "maximum": median_of(view.feasible_maxima(records)),
+        "maxima": view.feasible_maxima(records),
         "coverage": view.medians(at, view.coverage_at),
         "v100": view.medians(at, view.dose_value("V100")),
         "top": top,
@@ -188,13 +188,14 @@ def summary(grouped: dict[view.Case, view.Records], case: view.Case) -> dict[str
 
 
 def measured_text(item: dict[str, Any]) -> str:
-    """``N per group completely (coverage C at 21 mm, V100 V)``, or that it plans no count
-    completely."""
-    if not item["maximum"]:
+    """``N per group completely (coverage C at 21 mm, V100 V)`` (N the median over the seeds
+    and its range, as in the tables), or that it plans no count completely."""
+    if not any(item["maxima"]):
         return "no count completely"
     v100 = number_or_dash(item["v100"], percent)
+    count = spread(item["maxima"], lambda v: f"{v:g}")
     return (
-        f"{item['maximum']:g} per group completely (coverage {percent(item['coverage'])} at "
+        f"{count} per group completely (coverage {percent(item['coverage'])} at "
         f"{EPS_HEADLINE:g} mm, V100 {v100})"
     )
 
@@ -228,10 +229,14 @@ def saturation(grouped: dict[view.Case, view.Records]) -> str:
     )
 
 
-def discussion(raw: dict[str, Any]) -> str:
-    """The measured findings per scenario, then what they mean."""
+def discussion(raw: dict[str, Any], ablated: bool) -> str:
+    """The measured findings per scenario, then what they mean (``ablated``: with the
+    ablation's results)."""
     findings = " ".join(scenario_findings(raw, name) for name in raw["scenarios"])
-    return f"**Discussion.** {findings}\n\n{MEANING}"
+    garg = GARG_ABLATED if ablated else GARG_NOT_ABLATED
+    seeds = len(raw["settings"]["seeds"])
+    full = "" if seeds >= FULL_SEEDS else FULL_RUN
+    return f"**Discussion.** {findings}\n\n{MEANING.format(garg=garg, full=full)}"
 
 
 #: What the findings mean (the numbers are in the paragraph and tables above).
@@ -256,13 +261,29 @@ MEANING = (
     "not appear between ribbons and a strong single-channel planner. It does appear against"
     " the Garg baseline, but for a reason that is not the paper's: plain Algorithm 1 "
     "reaches only a few dwell segments even at one channel per group, where nothing is "
-    "crowded. Its uniformly sampled controls spend the scenario's total curvature bound "
-    "long before the entry (outside these raw results: with that bound lifted, the same "
-    "settings cross an empty box), and one step per iteration within the iteration budget "
-    "rarely gets there; its wider spacing also makes the larger groups not fit. That gap "
+    "crowded. {garg} Its wider spacing also makes the larger groups not fit. That gap "
     "measures plain Algorithm 1 under these bounds, not the benefit of ribbons.\n\n"
     "*Limits of this run.* One iteration budget per ribbon or channel for every method "
     "(plain Algorithm 1 adds one step per iteration, ribbonplan's RRT up to a hundred), the"
-    " seeds stated above (the full protocol is `python -m benchmarks.paper --experiments "
-    "protocol --seeds 10 --workers N`), and scenarios re-created from the paper's text."
+    " seeds stated above{full}, and scenarios re-created from the paper's text."
+)
+#: The Garg baseline's failure where nothing is crowded, explained by the ablation.
+GARG_ABLATED = (
+    "Its uniformly sampled controls turn back and forth, and every turn counts towards the "
+    "scenario's total curvature bound. The ablation above measures how much that bound and "
+    "the iteration budget each hold it back: how many more dwell segments it reaches with "
+    "the bound lifted, how far beyond the bound its channels then go, and what ten times the "
+    "iterations reach within it."
+)
+#: The same, without the ablation's results to show it.
+GARG_NOT_ABLATED = (
+    "Why is not measured in these results; run the ablation (`python -m benchmarks.paper "
+    "--experiments ablation`) to see whether the total curvature bound or the iterations hold"
+    " it back."
+)
+#: Seeds of the full protocol, and what the discussion says when fewer were run.
+FULL_SEEDS = 10
+FULL_RUN = (
+    " (the full protocol is `python -m benchmarks.paper --experiments protocol ablation "
+    "--seeds 10 --workers N`)"
 )

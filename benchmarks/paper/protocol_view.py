@@ -1,6 +1,6 @@
 """The protocol's raw records, grouped and summarised for its report section and figures.
 
-A record (see :func:`.experiments.protocol_task`) is one method on one scenario with some
+A record (see :func:`.protocol.protocol_task`) is one method on one scenario with some
 channels per dwell group and one seed. A *case* is a method with its planning order:
 the ribbons, and each single-channel baseline farthest- and nearest-first. Coverage is a
 fraction, eps_100 mm, V100 a fraction, D90 Gy.

@@ -88,6 +88,9 @@ SHADES = (0.0, -0.35, 0.35, -0.55, 0.55)
 #: entry face they are written.
 PNG_NUMBER_SIZE = 7.0
 PNG_NUMBER_OFFSET = 2.0
+#: Most ribbons named in a picture's legend; with more (a single-channel baseline's dozens of
+#: one-channel ribbons) the legend would not fit in the axes and is left out.
+PNG_LEGEND_MAX = 12
 
 
 @dataclass(frozen=True)
@@ -487,8 +490,8 @@ def draw_plan(
     Draws the implant (translucent), obstacles, tumours and every solved ribbon's solid, all
     faces in one Poly3DCollection so that matplotlib sorts the translucent implant's faces and
     the ribbons' faces together by depth, then the dwell points on top (and, with
-    ``numbers``, the channel numbers), a legend of the ribbons, axes in mm at equal scale and
-    the viewpoint of ``view.png``.
+    ``numbers``, the channel numbers), a legend of the ribbons (of at most
+    :data:`PNG_LEGEND_MAX`), axes in mm at equal scale and the viewpoint of ``view.png``.
 
     Args:
         axes: a 3D Axes (``figure.add_subplot(projection="3d")``).
@@ -523,7 +526,7 @@ def draw_plan(
         _draw_numbers(axes, problem, views)
     _frame(axes, *_bounds(mesh for mesh, _, _ in parts))
     handles = [Line2D([], [], color=v.colour, lw=6, label=v.name) for v in views]
-    if handles:
+    if 0 < len(handles) <= PNG_LEGEND_MAX:
         axes.legend(handles=handles, loc="upper left", fontsize=8)
     if title is not None:
         axes.set_title(title, fontsize=9)
