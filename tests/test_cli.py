@@ -94,6 +94,16 @@ def test_plan_qp_solvers_reach_the_same_objective(tmp_path):
     assert bad.returncode == 2 and "--qp-solver" in bad.stderr
 
 
+def test_plan_time_limit_on_the_cpu_clock(tmp_path):
+    out = tmp_path / "p.json"
+    result = run("plan", "no-obstacle", "--out", str(out), "--stage", "rrt", "--clock", "cpu",
+                 "--time-limit", "1e-9")  # fmt: skip
+    assert result.returncode == 4, result.stderr
+    assert "s of CPU time" in json.loads(out.read_text())["ribbons"][0]["reason"]
+    bad = run("plan", "no-obstacle", "--out", str(out), "--clock", "sundial")
+    assert bad.returncode == 2 and "--clock" in bad.stderr
+
+
 def test_plan_quiet_prints_nothing(tmp_path):
     result = run("plan", "no-obstacle", "--out", str(tmp_path / "p.json"), "-q")
     assert result.returncode == 0 and result.stdout == "" and result.stderr == ""

@@ -637,6 +637,7 @@ def test_entry_rule_needs_the_cross_section_inside_and_the_tangent_out(problems)
         {"step_length": 0.0},
         {"step_length": math.inf},
         {"order": "random"},
+        {"clock": "sun"},
         {"attempts": 0},
         {"blocked_iterations": 0},
         {"connect_steps": 0},
@@ -768,6 +769,19 @@ def test_timeout_is_a_status(problems):
     result = plan_rrt(problems("two-walls"), RRTSettings(time_limit=1e-9))
     assert result.statuses == (status.TIMEOUT,)
     assert status.TIMEOUT in status.DESCRIPTIONS
+
+
+def test_the_time_limit_is_measured_on_the_chosen_clock(problems, monkeypatch):
+    from ribbonplan.planning.rrt import settings as rrt_settings
+
+    problem = problems("narrow-passage")  # never solved within 50 iterations
+    short = dict(seed=0, max_iterations=50, time_limit=1e-9)
+    cpu = plan_rrt(problem, RRTSettings(**short, clock="cpu"))
+    assert cpu.statuses == (status.TIMEOUT,) and "s of CPU time" in cpu.ribbons[0].reason
+    monkeypatch.setitem(rrt_settings.CLOCKS, "cpu", lambda: 0.0)  # a clock that stands still
+    stopped = plan_rrt(problem, RRTSettings(**short, clock="cpu"))
+    assert stopped.statuses == (status.MAX_ITERATIONS,)
+    assert plan_rrt(problem, RRTSettings(**short)).statuses == (status.TIMEOUT,)  # wall
 
 
 def test_start_in_collision_is_invalid_start(problems):

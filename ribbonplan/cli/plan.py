@@ -10,7 +10,7 @@ from typing import TYPE_CHECKING
 from ribbonplan.errors import InputError
 from ribbonplan.pipeline import INITS, STAGES
 from ribbonplan.pipeline import run as run_pipeline
-from ribbonplan.planning.rrt import ORDERS, RRTSettings
+from ribbonplan.planning.rrt import CLOCKS, ORDERS, RRTSettings
 from ribbonplan.planning.sqp import MODES, QP_SOLVERS, SQPSettings
 from ribbonplan.status import SOLVED
 
@@ -38,7 +38,6 @@ from .common import (
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """SCENARIO, ``--out`` and the planner's options."""
-    defaults = RRTSettings()
     scenario_arguments(parser)
     parser.add_argument("--out", required=True, metavar="PLAN", help="plan file to write (JSON)")
     parser.add_argument(
@@ -60,28 +59,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="start the optimizer from the RRT ribbons or from straight lines "
         "along the start tangents (the paper's Fig. 6b; default rrt)",
     )  # fmt: skip
-    parser.add_argument(
-        "--seed", type=int, default=defaults.seed,
-        help=f"random seed; the same seed gives the same plan (default {defaults.seed})",
-    )  # fmt: skip
-    parser.add_argument(
-        "--time-limit", type=float, default=defaults.time_limit, metavar="S",
-        help=f"RRT time budget per ribbon in seconds (default {defaults.time_limit:g})",
-    )  # fmt: skip
-    parser.add_argument(
-        "--max-iterations", type=int, default=defaults.max_iterations, metavar="N",
-        help=f"RRT iterations per ribbon (default {defaults.max_iterations})",
-    )  # fmt: skip
-    parser.add_argument(
-        "--order", choices=ORDERS, default=defaults.order,
-        help="order the ribbons are planned in: as given, or farthest/nearest from the entry "
-        f"first (default {defaults.order})",
-    )  # fmt: skip
-    parser.add_argument(
-        "--attempts", type=int, default=defaults.attempts, metavar="N",
-        help="times the RRT may plan the sequence again, ribbons that failed after others "
-        f"were solved first (prioritised re-planning; default {defaults.attempts})",
-    )  # fmt: skip
+    add_rrt_arguments(parser)
     parser.add_argument(
         "--starts", type=int, default=1, metavar="K",
         help="independent RRT + SQP pipelines (start k: seed SEED+k, the planning order "
@@ -101,6 +79,38 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     quiet_argument(parser)
 
 
+def add_rrt_arguments(parser: argparse.ArgumentParser) -> None:
+    """The RRT's options: seed, time limit and its clock, iterations, order, attempts."""
+    defaults = RRTSettings()
+    parser.add_argument(
+        "--seed", type=int, default=defaults.seed,
+        help=f"random seed; the same seed gives the same plan (default {defaults.seed})",
+    )  # fmt: skip
+    parser.add_argument(
+        "--time-limit", type=float, default=defaults.time_limit, metavar="S",
+        help=f"RRT time budget per ribbon in seconds (default {defaults.time_limit:g})",
+    )  # fmt: skip
+    parser.add_argument(
+        "--clock", choices=tuple(CLOCKS), default=defaults.clock,
+        help="what --time-limit is measured on: wall (elapsed) or cpu (this process's CPU "
+        f"time, which a loaded machine does not use up; default {defaults.clock})",
+    )  # fmt: skip
+    parser.add_argument(
+        "--max-iterations", type=int, default=defaults.max_iterations, metavar="N",
+        help=f"RRT iterations per ribbon (default {defaults.max_iterations})",
+    )  # fmt: skip
+    parser.add_argument(
+        "--order", choices=ORDERS, default=defaults.order,
+        help="order the ribbons are planned in: as given, or farthest/nearest from the entry "
+        f"first (default {defaults.order})",
+    )  # fmt: skip
+    parser.add_argument(
+        "--attempts", type=int, default=defaults.attempts, metavar="N",
+        help="times the RRT may plan the sequence again, ribbons that failed after others "
+        f"were solved first (prioritised re-planning; default {defaults.attempts})",
+    )  # fmt: skip
+
+
 def run(args: argparse.Namespace) -> int:
     """Plan, verify, write atomically, summarise; exit 4 when a ribbon is not solved."""
     problem = load_problem(args)
@@ -108,8 +118,8 @@ def run(args: argparse.Namespace) -> int:
     number_option("--time-limit", args.time_limit, "s")
     try:
         settings = RRTSettings(
-            seed=args.seed, time_limit=args.time_limit, max_iterations=args.max_iterations,
-            order=args.order, attempts=args.attempts,
+            seed=args.seed, time_limit=args.time_limit, clock=args.clock,
+            max_iterations=args.max_iterations, order=args.order, attempts=args.attempts,
         )  # fmt: skip
     except ValueError as error:
         raise InputError("options", str(error)) from error

@@ -10,9 +10,10 @@ the stage's interface. Lengths are millimetres, angles radians, times seconds.
 
 from ribbonplan.planning.rrt.planner import RRTResult, entry_distance, plan_rrt, planning_order
 from ribbonplan.planning.rrt.search import Progress
-from ribbonplan.planning.rrt.settings import ORDERS, RRTSettings
+from ribbonplan.planning.rrt.settings import CLOCKS, ORDERS, RRTSettings
 
 __all__ = [
+    "CLOCKS",
     "ORDERS",
     "Progress",
     "RRTResult",

@@ -51,7 +51,6 @@ Lengths are millimetres, angles radians, times seconds.
 from __future__ import annotations
 
 import math
-import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import NamedTuple
@@ -68,7 +67,7 @@ from ribbonplan.planning.rrt.sampling import (
     arc_point,
     twist_towards,
 )
-from ribbonplan.planning.rrt.settings import RRTSettings
+from ribbonplan.planning.rrt.settings import CLOCKS, RRTSettings
 from ribbonplan.planning.rrt.steering import best_step
 from ribbonplan.planning.rrt.tree import NearestNodeSearch, SearchTree
 from ribbonplan.planning.rrt.validity import (
@@ -185,15 +184,16 @@ class RibbonSearch:
             The ribbon: solved, or failed with its RRT status and why as the reason; its
             ``extra["rrt"]`` holds the statistics (:meth:`_statistics`).
         """
-        started = time.perf_counter()
         settings = self.settings
+        clock = CLOCKS[settings.clock]
+        started = clock()
         reason = self.attempt.checker.start_problem(dwell_vertices(self.spec), self.index)
         if reason is not None:
             return self._failed(INVALID_START, reason, 0)
         status, iteration = MAX_ITERATIONS, 0
         length = next_restart = settings.restart_iterations
         for iteration in range(1, max_iterations + 1):
-            if time.perf_counter() - started > settings.time_limit:
+            if clock() - started > settings.time_limit:
                 status, iteration = TIMEOUT, iteration - 1
                 break
             if next_restart and iteration > next_restart:
@@ -207,7 +207,9 @@ class RibbonSearch:
                 self._report(iteration)
                 return self._solved(solution, iteration)
         self._report(iteration)
-        limit = f"{settings.time_limit} s" if status == TIMEOUT else f"{iteration} iterations"
+        limit = f"{iteration} iterations"
+        if status == TIMEOUT:
+            limit = f"{settings.time_limit} s" + (" of CPU time" if settings.clock == "cpu" else "")
         reason = f"{DESCRIPTIONS[status]} ({limit}, tree of {self.tree.size} nodes); "
         return self._failed(status, reason + self._diagnosis(), iteration)
 

@@ -10,6 +10,7 @@ Lengths are millimetres, angles radians, times seconds.
 from __future__ import annotations
 
 import math
+import time
 from collections.abc import Callable
 from dataclasses import dataclass, fields
 
@@ -17,10 +18,13 @@ import numpy as np
 
 from ribbonplan.problem import Problem
 
-__all__ = ["ORDERS", "RRTSettings"]
+__all__ = ["CLOCKS", "ORDERS", "RRTSettings"]
 
 #: Ribbon orders: as given, farthest from the entry region first, nearest first.
 ORDERS = ("given", "farthest", "nearest")
+#: The clocks a time limit can be measured on (seconds): elapsed time, or the CPU time of
+#: this process (which other programs on a loaded machine do not use up).
+CLOCKS: dict[str, Callable[[], float]] = {"wall": time.perf_counter, "cpu": time.process_time}
 
 
 @dataclass(frozen=True)
@@ -29,7 +33,10 @@ class RRTSettings:
 
     Attributes:
         seed: seed of every random draw (>= 0); ribbon ``i`` draws from ``(seed, i)``.
-        time_limit: seconds allowed per ribbon (> 0, may be ``inf``).
+        time_limit: seconds allowed per ribbon (> 0, may be ``inf``), on ``clock``.
+        clock: what ``time_limit`` is measured on, one of :data:`CLOCKS`: ``wall`` (elapsed)
+            or ``cpu`` (this process's CPU time: a plan then depends far less on the load of
+            a shared machine; only ``max_iterations`` makes it independent of the machine).
         max_iterations: iterations (target points) allowed per ribbon (>= 1).
         controls_per_extension: K, the step controls sampled per extension (>= 1).
         goal_bias: the fraction of target points drawn from the entry region, in [0, 1].
@@ -116,6 +123,7 @@ class RRTSettings:
 
     seed: int = 0
     time_limit: float = 30.0
+    clock: str = "wall"
     max_iterations: int = 50_000
     controls_per_extension: int = 16
     goal_bias: float = 0.05
@@ -205,6 +213,7 @@ def _fraction(value: object) -> bool:
 _RULES: dict[str, tuple[Callable[[object], bool], str]] = {
     "seed": (_int_at_least(0), "must be an int >= 0"),
     "time_limit": (_positive(finite=False), "must be a number of seconds > 0"),
+    "clock": (lambda value: value in CLOCKS, f"must be one of {', '.join(CLOCKS)}"),
     "max_iterations": (_int_at_least(1), "must be an int >= 1"),
     "controls_per_extension": (_int_at_least(1), "must be an int >= 1"),
     "goal_bias": (_fraction, "must be a fraction in [0, 1]"),
