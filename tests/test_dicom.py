@@ -194,6 +194,8 @@ def test_channels_control_points_lengths_and_dwells(study):
     source = rtplan.SourceSequence[0]
     assert source.SourceModelID == "vs2000" and float(source.ReferenceAirKermaRate) == 40700.0
     assert source.SourceIsotopeName == "Ir-192"
+    assert source.SourceManufacturer == "Varian Medical Systems"
+    assert float(source.SourceIsotopeHalfLife) == 73.83
     items = {int(item.ChannelNumber): item for item in setup.ChannelSequence}
     assert sorted(items) == [c.number for c in channels]
     for channel in channels:

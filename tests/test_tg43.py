@@ -59,6 +59,10 @@ def test_unknown_source_names_the_known_ones():
         load_source("nope")
 
 
+#: The descriptive part of a valid ``source.yaml``.
+META = "name: x\nmanufacturer: m\nisotope: Ir-192\nhalf_life_days: 73.83\n"
+
+
 @pytest.mark.parametrize(
     ("file", "text", "problem"),
     [
@@ -68,8 +72,12 @@ def test_unknown_source_names_the_known_ones():
         ("anisotropy.csv", "r_cm\\theta_deg,0,180\n0,1,1\n1,1\n", "every row"),
         ("anisotropy.csv", "r_cm\\theta_deg,0,90\n0,1,1\n1,1,1\n", "0 to 180"),
         ("source.yaml", "name: x\n", "dose_rate_constant"),
-        ("source.yaml", "name: x\ndose_rate_constant: {value: -1}\nactive_length_cm: 1\n",
-         "positive"),
+        ("source.yaml", META + "dose_rate_constant: {value: -1}\nactive_length_cm: 1\n",
+         "dose_rate_constant.*positive"),
+        ("source.yaml", META.replace("73.83", "-1") + "dose_rate_constant: {value: 1}\n"
+         "active_length_cm: 1\n", "half_life_days.*positive"),
+        ("source.yaml", "name: x\nisotope: Ir-192\nhalf_life_days: 1\n"
+         "dose_rate_constant: {value: 1}\nactive_length_cm: 1\n", "manufacturer"),
     ],
 )  # fmt: skip
 def test_malformed_source_file(tmp_path, monkeypatch, file, text, problem):

@@ -29,6 +29,9 @@ class Source:
     Attributes:
         id: folder name, e.g. ``vs2000``.
         name: the model's name, e.g. ``Varian VariSource VS2000 HDR``.
+        manufacturer: the source's manufacturer, e.g. ``Varian Medical Systems``.
+        isotope: the isotope, e.g. ``Ir-192``.
+        half_life_days: the isotope's half-life, in days.
         dose_rate_constant: Lambda in cGy h^-1 U^-1.
         active_length_cm: L of the line-source geometry factor, in cm.
         radial_r_cm: (K,) strictly increasing radii of g_L, in cm.
@@ -40,6 +43,9 @@ class Source:
 
     id: str
     name: str
+    manufacturer: str
+    isotope: str
+    half_life_days: float
     dose_rate_constant: float
     active_length_cm: float
     radial_r_cm: np.ndarray
@@ -79,24 +85,30 @@ def _where(source_id: str, file: str) -> str:
     return f"source {source_id}: {file}"
 
 
-def _read_meta(path: Traversable, source_id: str) -> tuple[str, float, float]:
-    """(name, Lambda in cGy h^-1 U^-1, L in cm) from ``source.yaml``."""
+def _read_meta(path: Traversable, source_id: str) -> tuple[str, str, str, float, float, float]:
+    """(name, manufacturer, isotope, half-life in days, Lambda in cGy h^-1 U^-1, L in cm)
+    from ``source.yaml``."""
     where = _where(source_id, "source.yaml")
     try:
         data = yaml.safe_load(path.read_text(encoding="utf-8"))
-        name = str(data["name"])
-        constant = float(data["dose_rate_constant"]["value"])
-        length = float(data["active_length_cm"])
+        texts = [str(data[key]) for key in ("name", "manufacturer", "isotope")]
+        numbers = {
+            "half_life_days": float(data["half_life_days"]),
+            "dose_rate_constant": float(data["dose_rate_constant"]["value"]),
+            "active_length_cm": float(data["active_length_cm"]),
+        }
     except (OSError, yaml.YAMLError) as error:
         raise InputError(where, f"unreadable: {error}") from None
     except (KeyError, TypeError, ValueError) as error:
         raise InputError(
-            where, f"needs name, dose_rate_constant.value and active_length_cm ({error})"
+            where,
+            "needs name, manufacturer, isotope, half_life_days, dose_rate_constant.value and "
+            f"active_length_cm ({error})",
         ) from None
-    for label, value in (("dose_rate_constant", constant), ("active_length_cm", length)):
+    for label, value in numbers.items():
         if not math.isfinite(value) or value <= 0:
             raise InputError(f"{where}: {label}", f"must be a positive number, got {value}")
-    return name, constant, length
+    return (*texts, *numbers.values())
 
 
 def _read_rows(path: Traversable, where: str) -> list[list[str]]:

@@ -19,10 +19,8 @@ with no time) the weights are left empty, as the standard allows. DICOM's Channe
 from __future__ import annotations
 
 from dataclasses import dataclass
-from importlib.resources import files
 
 import numpy as np
-import yaml
 from pydicom.dataset import Dataset
 from pydicom.sequence import Sequence
 from pydicom.uid import generate_uid
@@ -71,13 +69,10 @@ class SourceFacts:
 
     @classmethod
     def of(cls, source_id: str, air_kerma_strength: float) -> SourceFacts:
-        """The facts of the shipped source ``source_id`` (its ``source.yaml``) with S_K in U."""
+        """The facts of the shipped source ``source_id`` with S_K in U."""
         source = load_source(source_id)
-        path = files("ribbonplan.dose") / "sources" / source_id / "source.yaml"
-        meta = yaml.safe_load(path.read_text(encoding="utf-8"))
         return cls(
-            source_id, source.name, str(meta.get("manufacturer", "")),
-            str(meta.get("isotope", "")), float(meta.get("half_life_days", 0.0)),
+            source_id, source.name, source.manufacturer, source.isotope, source.half_life_days,
             10.0 * source.active_length_cm, float(air_kerma_strength),
         )  # fmt: skip
 
