@@ -20,36 +20,50 @@ from .constants import EPS_HEADLINE, PAPER_COVERAGE, PROTOCOL_FIGURE_CHANNELS
 from .figures import Panel, save_figure, scenario, write_panels
 from .text import percent
 
-#: Line style of each method and colour of each order.
-STYLES = {"ribbons": "-", "ribbonplan": "--", "garg": ":"}
-COLOURS = {None: "tab:blue", "farthest": "tab:red", "nearest": "tab:green"}
+#: Colour and marker (with its size, points) of each method, line style of each order.
+COLOURS = {"ribbons": "tab:blue", "ribbonplan": "tab:orange", "garg": "tab:purple"}
+MARKERS = {"ribbons": ("o", 9), "ribbonplan": ("s", 6), "garg": ("^", 6)}
+STYLES = {None: "-", "farthest": "--", "nearest": ":"}
+#: Horizontal offsets (channels) of the cases' points, so that coinciding lines stay visible.
+DODGE = 0.06
 
 
 def counts_plot(raw: dict[str, Any], folder: Path) -> Path:
-    """Coverage at the headline radius and V100 against the channels per group, one line per
-    case, a column per scenario (the median over seeds; no point where the group does not
-    fit)."""
+    """Dwell segments reached, coverage at the headline radius and V100 against the channels per
+    group, one line per case, a column per scenario (the median over seeds; no point where the
+    group does not fit). The cases' points are offset by a few hundredths of a channel, so that
+    lines with equal values (the ribbons and the single channels with ribbonplan's RRT, often)
+    lie side by side; the paper's single-channel coverage is a grey line."""
     scenarios = raw["scenarios"]
-    figure = Figure(figsize=(6 * len(scenarios), 8))
+    figure = Figure(figsize=(6 * len(scenarios), 12.6))
     for column, name in enumerate(scenarios):
         grouped = view.by_case(raw, name)
-        rows = ((f"coverage at {EPS_HEADLINE:g} mm, %", view.coverage_at),
+        rows = (("dwell segments reached, %", view.reached_fraction),
+                (f"coverage at {EPS_HEADLINE:g} mm, %", view.coverage_at),
                 ("V100 at the prescription, %", view.dose_value("V100")))  # fmt: skip
         for row, (label, value) in enumerate(rows):
-            axes = figure.add_subplot(2, len(scenarios), row * len(scenarios) + column + 1)
-            for case, records in grouped.items():
+            axes = figure.add_subplot(len(rows), len(scenarios), row * len(scenarios) + column + 1)
+            for index, (case, records) in enumerate(grouped.items()):
                 counts = sorted(records)
                 fitting = [[r for r in records[c] if r["fits"]] for c in counts]
                 values = [100 * view.medians(entries, value) for entries in fitting]
-                axes.plot(counts, values, STYLES[case[0]], marker="o", color=COLOURS[case[1]],
+                shift = DODGE * (index - (len(grouped) - 1) / 2)
+                marker, size = MARKERS[case[0]]
+                axes.plot([c + shift for c in counts], values, STYLES[case[1]],
+                          marker=marker, markersize=size, color=COLOURS[case[0]],
                           label=view.case_label(case))  # fmt: skip
-            if row == 0:
-                axes.axhline(100 * PAPER_COVERAGE["single"], color="grey", lw=0.8)
+            if value is view.coverage_at:
+                paper = f"the paper's single channels at {EPS_HEADLINE:g} mm"
+                axes.axhline(100 * PAPER_COVERAGE["single"], color="grey", lw=0.8, label=paper)
             axes.set_title(f"{name}: {label}", fontsize=10)
             axes.set_xlabel("channels per dwell group")
             axes.grid(True, alpha=0.3)
-    figure.axes[0].legend(fontsize=7, loc="lower left")
-    figure.tight_layout()
+    named = {}  # every line once, by its label, the paper's line too
+    for axes in figure.axes:
+        named.update(zip(*reversed(axes.get_legend_handles_labels()), strict=True))
+    figure.legend(list(named.values()), list(named), loc="lower center", ncol=3, fontsize=8,
+                  frameon=False)  # fmt: skip
+    figure.tight_layout(rect=(0, 0.05, 1, 1))
     return save_figure(figure, folder / "protocol-counts.png")
 
 

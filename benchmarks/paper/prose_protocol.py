@@ -145,7 +145,8 @@ def section_protocol(results: dict[str, dict[str, Any]], out: Path) -> str | Non
              intro(raw), run_note(raw, seed_text(raw["settings"]["seeds"]))]  # fmt: skip
     for name in raw["scenarios"]:
         parts += scenario_block(raw, name)
-    parts.append(figure_link(out, figures.counts_plot(raw, folder), "Coverage and V100 by count"))
+    counts = figures.counts_plot(raw, folder)
+    parts.append(figure_link(out, counts, "Dwell segments reached, coverage and V100 by count"))
     parts += [figure_link(out, path, "Fig. 9 redrawn") for path in figures.fig9(raw, folder)]
     ablation = results.get("ablation")
     if ablation is not None:

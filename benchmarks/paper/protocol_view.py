@@ -81,6 +81,11 @@ def at_maximum(records: Records) -> list[dict[str, Any]]:
     ]
 
 
+def reached_fraction(record: dict[str, Any]) -> float:
+    """The fraction of the dwell segments reached (NaN when the group does not fit)."""
+    return record["reached"] / record["segments"] if record["fits"] else math.nan
+
+
 def coverage_at(record: dict[str, Any]) -> float:
     """Coverage at the headline radius (a fraction; 0 when the group does not fit)."""
     return fraction(record["coverage"], EPS_HEADLINE) if record["fits"] else 0.0
