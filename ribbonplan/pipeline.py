@@ -182,18 +182,23 @@ def plan_dose(
     prescription: float = DEFAULT_PRESCRIPTION,
     air_kerma: float = DEFAULT_AIR_KERMA,
     step: float = DEFAULT_STEP,
+    modulation: float = 0.0,
 ) -> DoseResult:
     """Candidate dwells every ``step`` mm along the channels of ``plan``'s solved ribbons,
     their dwell times (s) optimized for ``prescription`` Gy with the TG-43 source ``source``
-    of air-kerma strength ``air_kerma`` U, and the tumours' and organs' dose statistics
-    (``.statistics["all"]["V100"]``, ``["D90"]`` in Gy, ``.dwells`` the dwell plan).
+    of air-kerma strength ``air_kerma`` U (``modulation`` > 0: neighbouring dwells' time
+    differences penalised with that weight, see :mod:`ribbonplan.dose.optimize`), and the
+    tumours' and organs' dose statistics (``.statistics["all"]["V100"]``, ``["D90"]`` in
+    Gy, ``.dwells`` the dwell plan).
 
     Raises:
         InputError: an unknown source or a value that is not a finite positive number.
     """
+    from ribbonplan.dose.optimize import Weights
     from ribbonplan.evaluation.dose import plan_dose as dose_of_plan
 
-    return dose_of_plan(problem, plan, source, prescription, air_kerma, step)
+    weights = Weights(modulation=modulation)
+    return dose_of_plan(problem, plan, source, prescription, air_kerma, step, weights)
 
 
 def export(

@@ -27,12 +27,13 @@ from ribbonplan.dose.dwells import (
     write_dwell_plan,
 )
 from ribbonplan.dose.grid import plan_dose_grid, write_nrrd
-from ribbonplan.dose.optimize import Weights, optimize_dwell_times, shell_points
+from ribbonplan.dose.optimize import Weights, differences, optimize_dwell_times, shell_points
 from ribbonplan.dose.statistics import cumulative_dvh, d2cc, dose_covering, dose_statistics
 from ribbonplan.errors import InputError
 from ribbonplan.evaluation.coverage import tumour_points
 from ribbonplan.evaluation.dose import (
     candidate_dwells,
+    neighbour_pairs,
     organ_points,
     organ_statistics,
     plan_dose,
@@ -206,6 +207,63 @@ def test_the_dual_lp_gives_the_primal_optimum(seed):
     assert value == pytest.approx(primal.fun, rel=1e-7)
 
 
+@pytest.mark.parametrize("seed", range(3))
+def test_the_dual_lp_with_modulation_gives_the_primal_optimum(seed):
+    """With the modulation term, the dual's times reach the optimum of the primal LP solved
+    directly with one slack per point and one difference variable per pair of neighbours."""
+    rng = np.random.default_rng(seed)
+    n_t, m = 25, 8
+    a = rng.uniform(0.1, 1.0, (n_t, m))
+    pairs = np.array([(0, 1), (1, 2), (2, 3), (4, 5), (5, 6), (6, 7)])  # two channels
+    w = Weights(shell=0.0, modulation=0.05)
+    result = optimize_dwell_times(a, np.zeros((0, m)), 1.0, w, neighbours=pairs)
+    t_ref, k = 1.0 / a.mean(), len(pairs)
+    step = differences(pairs, m)
+    cost = np.concatenate([np.full(m, w.time), np.full(n_t, w.under / n_t),
+                           np.full(n_t, w.hot / n_t), np.full(k, w.modulation)])  # fmt: skip
+    eye_t, zeros_tk, eye_k = np.eye(n_t), np.zeros((n_t, k)), np.eye(k)
+    rows = np.block(
+        [
+            [-a * t_ref, -eye_t, 0 * eye_t, zeros_tk],
+            [a * t_ref, 0 * eye_t, -eye_t, zeros_tk],
+            [step, np.zeros((k, 2 * n_t)), -eye_k],
+            [-step, np.zeros((k, 2 * n_t)), -eye_k],
+        ]
+    )
+    levels = np.concatenate([np.full(n_t, -1.0), np.full(n_t, w.hot_level), np.zeros(2 * k)])
+    primal = linprog(cost, A_ub=rows, b_ub=levels, bounds=(0, None), method="highs")
+    assert result.success and result.objective == pytest.approx(primal.fun, rel=1e-7)
+    tau = result.times / t_ref
+    value = (
+        w.time * tau.sum()
+        + w.under / n_t * np.maximum(1 - a @ tau * t_ref, 0).sum()
+        + w.hot / n_t * np.maximum(a @ tau * t_ref - w.hot_level, 0).sum()
+        + w.modulation * np.abs(step @ tau).sum()
+    )
+    assert value == pytest.approx(primal.fun, rel=1e-7)
+
+
+def test_modulation_spreads_the_times_along_each_channel(fig8):
+    problem, plan = fig8
+    free, spread = (plan_dose(problem, plan, weights=Weights(modulation=w)) for w in (0, 1e-3))
+    pairs = neighbour_pairs(free.dwells.dwells)
+    assert len(pairs) == len(free.dwells.dwells) - len(plan_channels(problem, plan, 1.0))
+    for a, b in pairs:
+        first, second = free.dwells.dwells[a], free.dwells.dwells[b]
+        assert (first.ribbon, first.channel, first.index + 1) == (
+            second.ribbon, second.channel, second.index
+        )  # fmt: skip
+    times = [result.dwells.times for result in (free, spread)]
+    variation = [np.abs(t[pairs[:, 0]] - t[pairs[:, 1]]).sum() / t.sum() for t in times]
+    assert variation[1] < 0.1 * variation[0]
+    assert np.count_nonzero(times[1]) > 2 * np.count_nonzero(times[0])
+    assert spread.statistics["all"]["V100"] > 0.95 and spread.weights.modulation == 1e-3
+    with pytest.raises(ValueError, match="distinct dwell indices"):
+        differences([(0, 0)], 3)
+    with pytest.raises(ValueError, match="below 3"):
+        differences([(1, 3)], 3)
+
+
 def test_shell_points_are_a_shell():
     tumour = np.argwhere(np.ones((3, 3, 3))) * 1.0
     shell = shell_points(tumour, 1.0, 1.0)
@@ -241,6 +299,7 @@ def test_cli_writes_its_files(dose_run):
     assert document["source"] == "vs2000" and document["prescription"] == 7.0
     assert document["air_kerma_strength"] == 40700.0
     assert len(document["statistics"]["tumours"]) == 3
+    assert document["optimizer"]["weights"] == dataclasses.asdict(Weights())
 
 
 def test_hand_built_plan_reaches_v100_95(dose_run):
@@ -264,7 +323,7 @@ def test_dose_recomputed_from_dwells_json_alone(fig8, dose_run):
 @pytest.mark.parametrize(
     ("option", "value"),
     [("--prescription", "-7"), ("--prescription", "nan"), ("--air-kerma", "0"),
-     ("--step", "0"), ("--source", "nope")],
+     ("--step", "0"), ("--source", "nope"), ("--modulation", "-1"), ("--modulation", "inf")],
 )  # fmt: skip
 def test_cli_bad_option_is_one_line(tmp_path, capsys, option, value):
     out = tmp_path / "out"

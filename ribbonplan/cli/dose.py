@@ -24,6 +24,7 @@ from ribbonplan.dose.dwells import (
     write_dwell_plan,
 )
 from ribbonplan.dose.grid import plan_dose_grid, write_nrrd
+from ribbonplan.dose.optimize import Weights
 from ribbonplan.dose.statistics import cumulative_dvh
 from ribbonplan.evaluation.dose import (
     DoseResult,
@@ -49,7 +50,7 @@ OUTPUT_NAMES = ("dwells.json", "dose.json", "dvh.png", "view.html", "dose.nrrd")
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """SCENARIO, PLAN, ``--out``, ``--source``, ``--prescription``, ``--air-kerma``,
-    ``--step`` and ``--json``."""
+    ``--step``, ``--modulation``, ``--nrrd`` and ``--json``."""
     scenario_arguments(parser, plan_file=True)
     parser.add_argument("--out", required=True, type=Path, metavar="DIR", help="output folder")
     parser.add_argument(
@@ -67,6 +68,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--step", type=float, default=DEFAULT_STEP, metavar="MM",
         help=f"distance between candidate dwell positions in mm (default {DEFAULT_STEP:g})",
+    )  # fmt: skip
+    parser.add_argument(
+        "--modulation", type=float, default=Weights().modulation, metavar="W",
+        help="weight of the time differences between neighbouring dwells of a channel in the "
+        "LP (a dwell-time modulation restriction; 0.001 spreads the times evenly along "
+        "each loaded channel of the demo plan; default "
+        f"{Weights().modulation:g}: none)",
     )  # fmt: skip
     parser.add_argument(
         "--nrrd", action="store_true",
@@ -109,12 +117,15 @@ def write_dvh(result: DoseResult, path: Path) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Plan the dose, write the outputs (all or nothing) and print the summary."""
-    check_options(args.source, args.prescription, args.air_kerma, args.step)
+    check_options(args.source, args.prescription, args.air_kerma, args.step, args.modulation)
     problem = load_problem(args)
     check_output(args, problem, args.out, folder=True, writes=OUTPUT_NAMES)
     plan = load_plan(args, problem)
     with naming_file(problem.source):
-        result = plan_dose(problem, plan, args.source, args.prescription, args.air_kerma, args.step)
+        result = plan_dose(
+            problem, plan, args.source, args.prescription, args.air_kerma, args.step,
+            Weights(modulation=args.modulation),
+        )  # fmt: skip
         grid = plan_dose_grid(problem, result.dwells, ISODOSE_SPACING)
     document = dose_document(result)
     with staged_directory(args.out) as staging:

@@ -6,12 +6,18 @@ prescription ``P`` (Gy) and the dwell times ``t`` (s), the LP is::
 
     minimise   w_under / (N_t P) * sum u  +  w_hot / (N_t P) * sum h
              + w_shell / (N_s P) * sum s  +  sum_k w_organ / (N_k P) * sum o_k
-             + w_time / T_ref * sum t
+             + w_time / T_ref * sum t  +  w_mod / T_ref * sum |t_i - t_j|
     subject to A t + u >= P              (u: under-dose below the prescription, Gy)
                A t - h <= hot * P        (h: dose above ``hot`` x P in the tumours, Gy)
                B t - s <= shell * P      (s: dose above ``shell`` x P outside them, Gy)
                C_k t - o_k <= L_k        (o_k: dose above the limit L_k in organ k, Gy)
                t, u, h, s, o >= 0
+
+The last sum runs over the pairs ``(i, j)`` of neighbouring dwells of a channel: a
+dwell-time modulation restriction. Off by default (``w_mod = 0``), the LP's optimum is a
+vertex that gives time to few dwells (6 of 192 on the demo plan); a positive ``w_mod``
+spreads the times along each channel, as the modulation restrictions of clinical inverse
+planning do.
 
 ``C_k`` is the dose per second at the N_k points of an organ at risk with a D2cc limit ``L_k``
 (Gy). D2cc (the least dose of the hottest 2 cm^3) is a quantile, which no LP holds exactly;
@@ -26,7 +32,8 @@ bounded. The dose-rate matrices are computed once, in float64, by the caller.
 
 **Solved as its dual.** Every row ``i`` above is an elastic constraint ``g_i(t) <= c_i`` with
 its own slack priced ``w_i``; written over all rows as ``D t - e <= c`` (``D`` stacks ``-A``,
-``A``, ``B`` and the ``C_k``), the dual LP is::
+``A``, ``B``, the ``C_k`` and, for the modulation, ``t_i - t_j <= 0`` and ``t_j - t_i <= 0``
+per pair, each priced ``w_mod``), the dual LP is::
 
     minimise   c . y    subject to   -D^T y <= w_time,   0 <= y_i <= w_i
 
@@ -68,6 +75,8 @@ class Weights:
         shell: weight of the mean dose above ``shell_level`` x P at shell points.
         organ: weight of each organ's mean dose above its D2cc limit (in units of P).
         time: weight of the total dwell time in units of ``T_ref``.
+        modulation: weight of the summed time differences (in units of ``T_ref``) between
+            neighbouring dwells of a channel; 0 (the default) leaves the times unrestricted.
         hot_level: the tumours' hot-spot threshold, a multiple of P (1.5: V150).
         shell_level: the shell's threshold, a multiple of P.
     """
@@ -77,6 +86,7 @@ class Weights:
     shell: float = 0.01
     organ: float = 0.1
     time: float = 0.001
+    modulation: float = 0.0
     hot_level: float = 1.5
     shell_level: float = 1.0
 
@@ -101,6 +111,19 @@ class Optimized:
     def success(self) -> bool:
         """Whether the LP was solved to optimality."""
         return self.status == 0
+
+
+def differences(neighbours: ArrayLike, m: int) -> np.ndarray:
+    """(K, M) rows ``t_i - t_j`` of the pairs ``(i, j)`` of ``neighbours`` ((K, 2) indices of
+    dwells, each below ``m``); ``ValueError`` for an index out of range or a pair of one
+    dwell."""
+    pairs = np.asarray(neighbours, dtype=np.int64).reshape(-1, 2)
+    if np.any((pairs < 0) | (pairs >= m)) or np.any(pairs[:, 0] == pairs[:, 1]):
+        raise ValueError(f"neighbours must be pairs of distinct dwell indices below {m}")
+    rows = np.zeros((len(pairs), m))
+    rows[np.arange(len(pairs)), pairs[:, 0]] = 1.0
+    rows[np.arange(len(pairs)), pairs[:, 1]] = -1.0
+    return rows
 
 
 def shell_points(
@@ -138,6 +161,7 @@ def optimize_dwell_times(
     prescription: float,
     weights: Weights | None = None,
     organ_doses: Sequence[tuple[ArrayLike, float]] = (),
+    neighbours: ArrayLike | None = None,
 ) -> Optimized:
     """Dwell times (s) minimising the LP of the module docstring.
 
@@ -148,6 +172,8 @@ def optimize_dwell_times(
         weights: the LP's weights (:class:`Weights` by default).
         organ_doses: per organ at risk with a D2cc limit, its (N_k, M) dose per second
             (Gy s^-1) and the limit (Gy).
+        neighbours: (K, 2) indices of neighbouring dwells of a channel, the pairs the
+            modulation term (``weights.modulation``) restricts; none when ``None``.
     """
     w = weights or Weights()
     a = np.asarray(tumour_dose, dtype=float)
@@ -175,6 +201,11 @@ def optimize_dwell_times(
         ]
         + [np.full(len(c), w.organ / len(c)) for c, _ in organs]
     )
+    if w.modulation > 0 and neighbours is not None:
+        steps = differences(neighbours, m)  # rows on the times in units of T_ref
+        rows = np.vstack([rows, steps, -steps])
+        levels = np.concatenate([levels, np.zeros(2 * len(steps))])
+        prices = np.concatenate([prices, np.full(2 * len(steps), w.modulation)])
     result = linprog(
         levels,
         A_ub=-rows.T,

@@ -10,9 +10,11 @@ them; the statistics from :mod:`ribbonplan.dose.statistics`. Units: mm, s, Gy, U
 
 from __future__ import annotations
 
+import itertools
 import math
 import time
-from dataclasses import dataclass
+from collections.abc import Sequence
+from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
@@ -88,6 +90,7 @@ class DoseResult:
         statistics: :func:`ribbonplan.dose.statistics.dose_statistics` of ``dose``.
         seconds: wall time of the dose matrices and the LP (s).
         organs: one dict per organ at risk (:func:`organ_statistics`).
+        weights: the LP's weights.
     """
 
     dwells: DwellPlan
@@ -98,9 +101,12 @@ class DoseResult:
     statistics: dict[str, Any]
     seconds: float
     organs: list[dict[str, Any]]
+    weights: Weights
 
 
-def check_options(source: str, prescription: float, air_kerma: float, step: float) -> None:
+def check_options(
+    source: str, prescription: float, air_kerma: float, step: float, modulation: float = 0.0
+) -> None:
     """:class:`InputError` naming the option, unless each is usable."""
     for option, value, unit in (
         ("--prescription", prescription, "Gy"),
@@ -109,6 +115,8 @@ def check_options(source: str, prescription: float, air_kerma: float, step: floa
     ):
         if not (math.isfinite(value) and value > 0):
             raise InputError(option, f"must be a finite number > 0 in {unit}, got {value!r}")
+    if not (math.isfinite(modulation) and modulation >= 0):
+        raise InputError("--modulation", f"must be a finite number >= 0, got {modulation!r}")
     try:
         load_source(source)
     except InputError as error:
@@ -129,6 +137,20 @@ def candidate_dwells(problem: Problem, plan: Plan, step: float = DEFAULT_STEP) -
     return dwells
 
 
+def neighbour_pairs(dwells: Sequence[Dwell]) -> np.ndarray:
+    """(K, 2) indices of the consecutive dwells of a channel (same ribbon and channel, indices
+    one apart), the pairs the LP's modulation term restricts."""
+    return np.array(
+        [
+            (i, i + 1)
+            for i, (first, second) in enumerate(itertools.pairwise(dwells))
+            if (first.ribbon, first.channel) == (second.ribbon, second.channel)
+            and second.index == first.index + 1
+        ],
+        dtype=np.int64,
+    ).reshape(-1, 2)
+
+
 def plan_dose(
     problem: Problem,
     plan: Plan,
@@ -139,8 +161,10 @@ def plan_dose(
     weights: Weights | None = None,
 ) -> DoseResult:
     """Candidate dwells, their optimized times and the tumour dose of ``plan``; the organs at
-    risk with a D2cc limit are penalised in the LP (:mod:`ribbonplan.dose.optimize`)."""
-    check_options(source_id, prescription, air_kerma, step)
+    risk with a D2cc limit are penalised in the LP (:mod:`ribbonplan.dose.optimize`), and
+    with ``weights.modulation`` > 0 the time differences of neighbouring dwells too."""
+    weights = weights or Weights()
+    check_options(source_id, prescription, air_kerma, step, weights.modulation)
     source = load_source(source_id)
     skeleton = DwellPlan(
         problem.name,
@@ -160,7 +184,10 @@ def plan_dose(
 
     a = dose_per_second(points)
     organ_doses = [(dose_per_second(at), organ.d2cc) for organ, at in limited]
-    optimized = optimize_dwell_times(a, dose_per_second(shell), prescription, weights, organ_doses)
+    optimized = optimize_dwell_times(
+        a, dose_per_second(shell), prescription, weights, organ_doses,
+        neighbour_pairs(skeleton.dwells),
+    )  # fmt: skip
     seconds = time.perf_counter() - started
     dose = a @ optimized.times
     labels = tumour_labels(problem, points)
@@ -168,7 +195,9 @@ def plan_dose(
     statistics = dose_statistics(dose, prescription, labels, names)
     dwells = skeleton.with_times(optimized.times)
     organs = organ_statistics(problem, dwells)
-    return DoseResult(dwells, optimized, points, labels, dose, statistics, seconds, organs)
+    return DoseResult(
+        dwells, optimized, points, labels, dose, statistics, seconds, organs, weights
+    )  # fmt: skip
 
 
 def organ_statistics(problem: Problem, dwells: DwellPlan) -> list[dict[str, Any]]:
@@ -210,6 +239,7 @@ def dose_document(result: DoseResult) -> dict[str, Any]:
         "active_dwells": int(np.count_nonzero(plan.times > 0)),
         "optimizer": {
             "solver": "highs",
+            "weights": asdict(result.weights),
             "status": result.optimized.status,
             "message": result.optimized.message,
             "objective": result.optimized.objective,
