@@ -155,6 +155,36 @@ def shell_points(
     return grid[keep] * spacing
 
 
+def elastic_rows(
+    a: np.ndarray,
+    b: np.ndarray,
+    prescription: float,
+    w: Weights,
+    organ_doses: Sequence[tuple[ArrayLike, float]],
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The dose rows ``D`` of the module docstring (one per point, Gy s^-1: ``-A``, ``A``,
+    ``B``, then the ``C_k`` of the organs with points), their levels ``c`` (in units of P) and
+    their slacks' prices ``w_i``; ``a`` is (N_t, M), ``b`` (N_s, M)."""
+    n_t, m = a.shape
+    n_s = b.shape[0]
+    organs = [(np.asarray(c, dtype=float).reshape(-1, m), limit) for c, limit in organ_doses]
+    organs = [(c, limit) for c, limit in organs if len(c)]
+    rows = np.vstack([-a, a, b, *(c for c, _ in organs)])
+    levels = np.concatenate(
+        [np.full(n_t, -1.0), np.full(n_t, w.hot_level), np.full(n_s, w.shell_level)]
+        + [np.full(len(c), limit / prescription) for c, limit in organs]
+    )
+    prices = np.concatenate(
+        [
+            np.full(n_t, w.under / n_t),
+            np.full(n_t, w.hot / n_t),
+            np.full(n_s, w.shell / max(n_s, 1)),
+        ]
+        + [np.full(len(c), w.organ / len(c)) for c, _ in organs]
+    )
+    return rows, levels, prices
+
+
 def optimize_dwell_times(
     tumour_dose: ArrayLike,
     shell_dose: ArrayLike,
@@ -179,28 +209,14 @@ def optimize_dwell_times(
     a = np.asarray(tumour_dose, dtype=float)
     b = np.asarray(shell_dose, dtype=float).reshape(-1, a.shape[1])
     n_t, m = a.shape
-    n_s = b.shape[0]
     if n_t == 0 or m == 0:
         return Optimized(np.zeros(m), 0, "nothing to optimize", 0.0)
     # Scaled variables: times in units of T_ref, doses and slacks in units of P, so that the
     # matrix's entries are about 1 (the solver's tolerances then mean the same for any P, S_K).
     t_ref = prescription / max(float(a.mean()), 1e-300)
     scale = t_ref / prescription
-    organs = [(np.asarray(c, dtype=float).reshape(-1, m), limit) for c, limit in organ_doses]
-    organs = [(c, limit) for c, limit in organs if len(c)]
-    rows = np.vstack([-a, a, b, *(c for c, _ in organs)]) * scale  # D, one row per point
-    levels = np.concatenate(
-        [np.full(n_t, -1.0), np.full(n_t, w.hot_level), np.full(n_s, w.shell_level)]
-        + [np.full(len(c), limit / prescription) for c, limit in organs]
-    )
-    prices = np.concatenate(
-        [
-            np.full(n_t, w.under / n_t),
-            np.full(n_t, w.hot / n_t),
-            np.full(n_s, w.shell / max(n_s, 1)),
-        ]
-        + [np.full(len(c), w.organ / len(c)) for c, _ in organs]
-    )
+    rows, levels, prices = elastic_rows(a, b, prescription, w, organ_doses)
+    rows = rows * scale  # dose per unit of scaled time, in units of P
     if w.modulation > 0 and neighbours is not None:
         steps = differences(neighbours, m)  # rows on the times in units of T_ref
         rows = np.vstack([rows, steps, -steps])
