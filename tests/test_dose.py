@@ -172,29 +172,37 @@ def test_lp_on_a_toy_problem():
     assert result.times.sum() < 20.0
 
 
-@pytest.mark.parametrize("seed", range(4))
-def test_the_dual_lp_gives_the_primal_optimum(seed):
+@pytest.mark.parametrize("modulated", [False, True])
+@pytest.mark.parametrize("seed", range(3))
+def test_the_dual_lp_gives_the_primal_optimum(seed, modulated):
     """The times read off the dual LP reach the optimum of the primal LP of the module
-    docstring, solved directly with its slacks (strong duality)."""
+    docstring, solved directly with its slacks: one per point and, with the modulation term,
+    one difference variable per pair of neighbouring dwells (strong duality)."""
     rng = np.random.default_rng(seed)
-    a, b = rng.uniform(0.1, 1.0, (30, 6)), rng.uniform(0.0, 0.6, (20, 6))
-    w = Weights()
-    result = optimize_dwell_times(a, b, 1.0, w)
-    n_t, n_s, m = 30, 20, 6
+    n_t, n_s, m = 30, 20, 8
+    a, b = rng.uniform(0.1, 1.0, (n_t, m)), rng.uniform(0.0, 0.6, (n_s, m))
+    pairs = np.array([(0, 1), (1, 2), (2, 3), (4, 5), (5, 6), (6, 7)])  # two channels
+    w = Weights(modulation=0.05 if modulated else 0.0)
+    result = optimize_dwell_times(a, b, 1.0, w, neighbours=pairs)
     t_ref = 1.0 / a.mean()
+    step = differences(pairs, m) if modulated else np.zeros((0, m))
+    k, zeros = len(step), np.zeros
     cost = np.concatenate(
         [np.full(m, w.time), np.full(n_t, w.under / n_t), np.full(n_t, w.hot / n_t),
-         np.full(n_s, w.shell / n_s)]
+         np.full(n_s, w.shell / n_s), np.full(k, w.modulation)]
     )  # fmt: skip
-    eye_t, eye_s = np.eye(n_t), np.eye(n_s)
-    rows = np.block(
+    rows = np.block(  # variables: tau, under, hot, shell slacks, differences
         [
-            [-a * t_ref, -eye_t, 0 * eye_t, np.zeros((n_t, n_s))],
-            [a * t_ref, 0 * eye_t, -eye_t, np.zeros((n_t, n_s))],
-            [b * t_ref, np.zeros((n_s, n_t)), np.zeros((n_s, n_t)), -eye_s],
+            [-a * t_ref, -np.eye(n_t), zeros((n_t, n_t)), zeros((n_t, n_s)), zeros((n_t, k))],
+            [a * t_ref, zeros((n_t, n_t)), -np.eye(n_t), zeros((n_t, n_s)), zeros((n_t, k))],
+            [b * t_ref, zeros((n_s, 2 * n_t)), -np.eye(n_s), zeros((n_s, k))],
+            [step, zeros((k, 2 * n_t + n_s)), -np.eye(k)],
+            [-step, zeros((k, 2 * n_t + n_s)), -np.eye(k)],
         ]
     )
-    levels = np.concatenate([np.full(n_t, -1.0), np.full(n_t, w.hot_level), np.full(n_s, 1.0)])
+    levels = np.concatenate(
+        [np.full(n_t, -1.0), np.full(n_t, w.hot_level), np.full(n_s, 1.0), zeros(2 * k)]
+    )
     primal = linprog(cost, A_ub=rows, b_ub=levels, bounds=(0, None), method="highs")
     assert result.success and result.objective == pytest.approx(primal.fun, rel=1e-7)
     tau = result.times / t_ref
@@ -203,41 +211,6 @@ def test_the_dual_lp_gives_the_primal_optimum(seed):
         + w.under / n_t * np.maximum(1 - a @ tau * t_ref, 0).sum()
         + w.hot / n_t * np.maximum(a @ tau * t_ref - w.hot_level, 0).sum()
         + w.shell / n_s * np.maximum(b @ tau * t_ref - 1.0, 0).sum()
-    )
-    assert value == pytest.approx(primal.fun, rel=1e-7)
-
-
-@pytest.mark.parametrize("seed", range(3))
-def test_the_dual_lp_with_modulation_gives_the_primal_optimum(seed):
-    """With the modulation term, the dual's times reach the optimum of the primal LP solved
-    directly with one slack per point and one difference variable per pair of neighbours."""
-    rng = np.random.default_rng(seed)
-    n_t, m = 25, 8
-    a = rng.uniform(0.1, 1.0, (n_t, m))
-    pairs = np.array([(0, 1), (1, 2), (2, 3), (4, 5), (5, 6), (6, 7)])  # two channels
-    w = Weights(shell=0.0, modulation=0.05)
-    result = optimize_dwell_times(a, np.zeros((0, m)), 1.0, w, neighbours=pairs)
-    t_ref, k = 1.0 / a.mean(), len(pairs)
-    step = differences(pairs, m)
-    cost = np.concatenate([np.full(m, w.time), np.full(n_t, w.under / n_t),
-                           np.full(n_t, w.hot / n_t), np.full(k, w.modulation)])  # fmt: skip
-    eye_t, zeros_tk, eye_k = np.eye(n_t), np.zeros((n_t, k)), np.eye(k)
-    rows = np.block(
-        [
-            [-a * t_ref, -eye_t, 0 * eye_t, zeros_tk],
-            [a * t_ref, 0 * eye_t, -eye_t, zeros_tk],
-            [step, np.zeros((k, 2 * n_t)), -eye_k],
-            [-step, np.zeros((k, 2 * n_t)), -eye_k],
-        ]
-    )
-    levels = np.concatenate([np.full(n_t, -1.0), np.full(n_t, w.hot_level), np.zeros(2 * k)])
-    primal = linprog(cost, A_ub=rows, b_ub=levels, bounds=(0, None), method="highs")
-    assert result.success and result.objective == pytest.approx(primal.fun, rel=1e-7)
-    tau = result.times / t_ref
-    value = (
-        w.time * tau.sum()
-        + w.under / n_t * np.maximum(1 - a @ tau * t_ref, 0).sum()
-        + w.hot / n_t * np.maximum(a @ tau * t_ref - w.hot_level, 0).sum()
         + w.modulation * np.abs(step @ tau).sum()
     )
     assert value == pytest.approx(primal.fun, rel=1e-7)
