@@ -216,12 +216,13 @@ def fig7(config: Config) -> dict[str, Any]:
 
 
 def too_many_channels() -> dict[str, Any]:
-    """Whether implant-fig8 loads with one channel more than Table I's largest count."""
+    """Whether implant-fig8 loads with one channel more than Table I's largest count (the
+    error without the scenario file's path, which depends on the checkout)."""
     channels = max(TABLE_CHANNELS) + 1
     try:
         load_scenario("implant-fig8", channels=channels)
     except ScenarioError as error:
-        return {"channels": channels, "error": str(error)}
+        return {"channels": channels, "error": str(type(error)(error.field, error.problem))}
     return {"channels": channels, "error": None}
 
 

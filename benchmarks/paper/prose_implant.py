@@ -118,7 +118,8 @@ def too_many_channels(raw: dict[str, Any]) -> str:
     channels, error = found["channels"], found["error"]
     if error is not None:
         return (
-            f"with {channels} channels per ribbon our scenario is invalid before planning ({error})"
+            f"with {channels} channels per ribbon our scenario is invalid before planning "
+            f"(`{raw['scenario']}`, {error})"
         )
     return f"with {channels} channels per ribbon our scenario is valid (not planned here)"
 
