@@ -111,5 +111,9 @@ def minutes(raws: Sequence[dict[str, Any]]) -> float:
 
 
 def ran_in(raws: Sequence[dict[str, Any]]) -> str:
-    """A section's closing line: how long its experiments ran."""
-    return f"*This section ran in {minutes(raws):.1f} min.*"
+    """A section's closing line: how long its experiments ran, each on its own when they
+    came from several runs (which may have overlapped)."""
+    if len({run_key(raw) for raw in raws}) <= 1:
+        return f"*This section ran in {minutes(raws):.1f} min.*"
+    each = ", ".join(f"{raw['experiment']} {minutes([raw]):.1f} min" for raw in raws)
+    return f"*This section's experiments ran in separate runs: {each}.*"
