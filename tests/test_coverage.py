@@ -153,10 +153,24 @@ TUMOUR_CASES = {
 }
 
 
-#: Cases where ``mesh.contains`` decides some points on the surface at random (it retries
-#: undecided points along a random direction; here grid points on edges of the union); the
-#: fast function decides them by :func:`ray_contains`, the same way every time.
-RANDOM_ON_SURFACE = {"union"}
+#: How close (mm) a grid point must lie to a tumour's surface for ``mesh.contains`` to decide
+#: it by convention: it retries rays that graze edges along other, partly random, directions,
+#: so on-surface points (128 of the tilted box's, the union's edges) may come out either way
+#: from run to run; the fast function decides them by :func:`ray_contains`, the same way
+#: every time.
+ON_SURFACE = 1e-9
+
+
+def assert_equal_off_the_surface(fast: np.ndarray, brute: np.ndarray, problem: Problem) -> None:
+    """``fast`` and ``brute`` (grid points, mm) hold the same points but for points on a
+    tumour's surface (within :data:`ON_SURFACE`)."""
+    differ = np.array(sorted({tuple(p) for p in fast} ^ {tuple(p) for p in brute}))
+    if len(differ):
+        distance = np.min(
+            [np.abs(trimesh.proximity.signed_distance(t.mesh, differ)) for t in problem.tumors],
+            axis=0,
+        )
+        assert np.all(distance < ON_SURFACE), differ[distance >= ON_SURFACE]
 
 
 @pytest.mark.parametrize("case", sorted(TUMOUR_CASES))
@@ -167,8 +181,7 @@ def test_tumour_points_match_brute_force(problem, case):
     assert len(fast) > 0
     np.testing.assert_array_equal(fast, brute_force_tumour_points(check, ray_contains))
     np.testing.assert_array_equal(tumour_points(check), fast)
-    if case not in RANDOM_ON_SURFACE:
-        np.testing.assert_array_equal(fast, brute_force_tumour_points(check))
+    assert_equal_off_the_surface(fast, brute_force_tumour_points(check), check)
 
 
 @pytest.mark.parametrize("make", [_cavity, _unmerged_box], ids=["cavity", "unmerged"])
