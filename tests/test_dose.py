@@ -237,6 +237,23 @@ def test_modulation_spreads_the_times_along_each_channel(fig8):
         differences([(1, 3)], 3)
 
 
+def test_cli_modulation_dose_recomputed_from_its_dwells_json(fig8, tmp_path):
+    problem, plan = fig8
+    write_plan(plan, tmp_path / "plan.json")
+    out = tmp_path / "out"
+    with contextlib.redirect_stdout(io.StringIO()):
+        code = main(["dose", "implant-fig8", str(tmp_path / "plan.json"), "--out", str(out),
+                     "--modulation", "0.001"])  # fmt: skip
+    assert code == 0
+    document = json.loads((out / "dose.json").read_text())
+    assert document["optimizer"]["weights"]["modulation"] == 0.001
+    dwells = read_dwell_plan(out / "dwells.json")
+    again = dose_statistics(dose_at(tumour_points(problem), dwells), dwells.prescription)["all"]
+    assert again["V100"] == pytest.approx(document["statistics"]["all"]["V100"], abs=1e-3)
+    assert again["D90"] == pytest.approx(document["statistics"]["all"]["D90"], rel=1e-4)
+    assert document["active_dwells"] > 20  # spread along the loaded channels
+
+
 def test_shell_points_are_a_shell():
     tumour = np.argwhere(np.ones((3, 3, 3))) * 1.0
     shell = shell_points(tumour, 1.0, 1.0)
