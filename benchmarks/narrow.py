@@ -21,10 +21,9 @@ import argparse
 import time
 from collections.abc import Sequence
 
+from benchmarks.stages import full_pipeline
 from ribbonplan.io.scenario import load_scenario
 from ribbonplan.parallel import map_ordered
-from ribbonplan.pipeline import run
-from ribbonplan.planning.rrt import RRTSettings
 from ribbonplan.status import SOLVED
 
 #: The issue's scenarios and their budgets (s per seed, full pipeline).
@@ -39,7 +38,7 @@ def run_seed(path: str, seed: int, budget: float) -> tuple[bool, float, float, s
     and the reason of the first failed ribbon (empty when none failed)."""
     problem = load_scenario(path)
     wall, cpu = time.perf_counter(), time.process_time()
-    result = run(problem, rrt=RRTSettings(seed=seed, time_limit=budget))
+    result = full_pipeline(problem, seed, budget)
     wall, cpu = time.perf_counter() - wall, time.process_time() - cpu
     reasons = [r.reason for r in result.plan.ribbons if r.status != SOLVED]
     solved = result.plan.status == SOLVED

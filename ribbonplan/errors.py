@@ -27,6 +27,11 @@ class InputError(RibbonplanError):
         parts = [part for part in (file, field, problem) if part]
         super().__init__(": ".join(parts))
 
+    @property
+    def without_file(self) -> str:
+        """The message without the file's path: ``field: problem``."""
+        return ": ".join(part for part in (self.field, self.problem) if part)
+
     def in_file(self, file: str | object) -> InputError:
         """The same error naming ``file`` (unchanged when it already names one)."""
         if self.file is not None:

@@ -222,7 +222,7 @@ def too_many_channels() -> dict[str, Any]:
     try:
         load_scenario("implant-fig8", channels=channels)
     except ScenarioError as error:
-        return {"channels": channels, "error": str(type(error)(error.field, error.problem))}
+        return {"channels": channels, "error": error.without_file}
     return {"channels": channels, "error": None}
 
 

@@ -14,6 +14,7 @@ from .aggregate import (
     maximum,
     mean,
     median,
+    num,
     ribbons_by_channels,
     ribbons_label,
     runs_of,
@@ -356,7 +357,7 @@ def dose_cells(doses: list[dict[str, Any]]) -> list[str]:
         return f"{value:.2f}"
 
     def column(key: str) -> list[float]:
-        return [d[key] if d[key] is not None else float("nan") for d in doses]
+        return [num(d[key]) for d in doses]
 
     return [
         spread(column("V100"), percent),

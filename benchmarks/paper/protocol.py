@@ -130,7 +130,7 @@ def protocol_task(task: ProtocolTask) -> dict[str, Any]:
             problem, plan = protocol_plan(task, original, Path(folder))
     except ScenarioError as error:
         # without the file: the derived scenario is a temporary one
-        return {**record, "fits": False, "reason": str(type(error)(error.field, error.problem))}
+        return {**record, "fits": False, "reason": error.without_file}
     widths = {spec.name: spec.channels for spec in problem.ribbons}
     reached = sum(widths[r.name] for r in plan.ribbons if records.solved(r))
     record.update(
