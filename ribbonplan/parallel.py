@@ -98,6 +98,9 @@ def _map_on_dask(
     with client:
         futures = client.map(function, items, pure=False)
         index = {future.key: i for i, future in enumerate(futures)}
+        found = {}
         for future in dask_completed(futures):
-            done(index[future.key], future.result())
-        return client.gather(futures)
+            i = index[future.key]
+            found[i] = future.result()
+            done(i, found[i])
+        return [found[i] for i in range(len(items))]

@@ -88,6 +88,7 @@ def test_malformed_source_file(tmp_path, monkeypatch, file, text, problem):
         (folder / entry.name).write_bytes(entry.read_bytes())
     (folder / file).write_text(text)
     monkeypatch.setattr(sources_module, "_folder", lambda: tmp_path)
+    load_source.cache_clear()  # the shipped vs2000, read by earlier tests, is cached
     with pytest.raises(InputError, match=problem) as error:
         load_source("vs2000")
     assert file in str(error.value)

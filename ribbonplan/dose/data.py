@@ -11,6 +11,7 @@ length L in cm), ``radial_dose.csv`` (columns ``r_cm,g_L``), ``anisotropy.csv`` 
 from __future__ import annotations
 
 import csv
+import functools
 import math
 from dataclasses import dataclass
 from importlib import resources
@@ -65,9 +66,11 @@ def source_ids() -> list[str]:
     return sorted(entry.name for entry in _folder().iterdir() if (entry / "source.yaml").is_file())
 
 
+@functools.cache
 def load_source(source_id: str) -> Source:
     """The shipped source ``source_id``; :class:`InputError` naming the known ids if there is
-    none of that id, or naming the file and the problem if one of its files is malformed."""
+    none of that id, or naming the file and the problem if one of its files is malformed.
+    Read once per process (the data are read-only); errors are not cached."""
     known = source_ids()
     if source_id not in known:
         raise InputError("source", f"unknown source {source_id!r}; known: {', '.join(known)}")

@@ -48,7 +48,6 @@ from .structures import Roi, structure_set
 __all__ = [
     "DEFAULT_MATERIAL_HU",
     "DEFAULT_VOXEL",
-    "OUTPUT_NAMES",
     "DicomOptions",
     "DicomReport",
     "check_dwells",
@@ -66,8 +65,6 @@ CT_DIR = "ct"
 RTSTRUCT = "rtstruct.dcm"
 RTPLAN = "rtplan.dcm"
 RTDOSE = "rtdose.dcm"
-#: Every entry the study may write into its folder (a trailing ``/``: a folder).
-OUTPUT_NAMES = (f"{CT_DIR}/", RTSTRUCT, RTPLAN, RTDOSE)
 
 
 @dataclass(frozen=True)

@@ -42,15 +42,11 @@ class CTVolume:
             ``voxel * low`` (mm, scenario coordinates).
         voxel: voxel size (mm), the same along x, y and z.
         hu: (nx, ny, nz) int16 CT numbers (HU), indexed along scenario x, y, z.
-        implant: (nx, ny, nz) bool, voxels inside the implant (lumens included).
-        lumen: (nx, ny, nz) bool, voxels inside a lumen and the implant.
     """
 
     low: np.ndarray
     voxel: float
     hu: np.ndarray
-    implant: np.ndarray
-    lumen: np.ndarray
 
     @property
     def shape(self) -> tuple[int, int, int]:
@@ -91,7 +87,7 @@ def synthetic_ct(
     hu = np.full(shape, WATER_HU, dtype=np.int16)
     hu[inside] = material_hu
     hu[lumen] = AIR_HU
-    return CTVolume(low, voxel, hu, inside, lumen)
+    return CTVolume(low, voxel, hu)
 
 
 def ct_datasets(volume: CTVolume, study: Study, material_hu: int) -> list[Dataset]:
