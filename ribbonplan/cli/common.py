@@ -67,7 +67,9 @@ def load_plan(args: argparse.Namespace, problem: Problem, ribbons: bool = True) 
     try:
         check_plan_scenario(plan, problem.name)
         names = [ribbon.name for ribbon in plan.ribbons]
-        for violation in scenario_violations(problem, plan) if ribbons else ():
+        violations = scenario_violations(problem, plan) if ribbons else []
+        if violations:
+            violation = violations[0]
             index = names.index(violation.ribbon) if violation.ribbon in names else None
             field = "ribbons" if index is None else f"ribbons[{index}] ({violation.ribbon})"
             problem_text = violation.message

@@ -272,5 +272,5 @@ def _write_outputs(
         channels, problem.entry, staging / ENTRY_MAP_SVG, staging / ENTRY_MAP_PNG, lumen,
         solids.layout, title=f"{problem.name}: entry face",
     )  # fmt: skip
-    names = [IMPLANT_STL, CHANNELS_STL, RIBBONS_STL, CHANNELS_CSV, VIEW_HTML, VIEW_PNG]
-    return [*names, ENTRY_MAP_SVG, ENTRY_MAP_PNG, *(f"{SLICER_DIR}/{p.name}" for p in slicer)]
+    files = [name for name in OUTPUT_NAMES if not name.endswith("/")]
+    return [*files, *(f"{SLICER_DIR}/{p.name}" for p in slicer)]
