@@ -175,7 +175,8 @@ def plan_dose(
     )
     points = tumour_points(problem)
     shell = shell_points(points, problem.coverage_grid)
-    limited = [(o, p) for o, p in organ_points(problem) if o.d2cc is not None and len(p)]
+    organ_grid = organ_points(problem)
+    limited = [(o, p) for o, p in organ_grid if o.d2cc is not None and len(p)]
     started = time.perf_counter()
 
     def dose_per_second(at: np.ndarray) -> np.ndarray:
@@ -194,19 +195,24 @@ def plan_dose(
     names = [tumour.label for tumour in problem.tumors]
     statistics = dose_statistics(dose, prescription, labels, names)
     dwells = skeleton.with_times(optimized.times)
-    organs = organ_statistics(problem, dwells)
+    organs = organ_statistics(problem, dwells, organ_grid)
     return DoseResult(
         dwells, optimized, points, labels, dose, statistics, seconds, organs, weights
     )  # fmt: skip
 
 
-def organ_statistics(problem: Problem, dwells: DwellPlan) -> list[dict[str, Any]]:
+def organ_statistics(
+    problem: Problem,
+    dwells: DwellPlan,
+    organs: list[tuple[Organ, np.ndarray]] | None = None,
+) -> list[dict[str, Any]]:
     """Per organ at risk of the scenario: its name, grid points, volume (cm^3), D2cc, mean and
     max dose (Gy, None without points or below 2 cm^3), its D2cc limit (Gy or None) and
-    whether D2cc is within it (None without a limit)."""
+    whether D2cc is within it (None without a limit). ``organs``: the scenario's
+    :func:`organ_points`, when already found."""
     spacing = problem.coverage_grid
     found = []
-    for organ, points in organ_points(problem):
+    for organ, points in organ_points(problem) if organs is None else organs:
         dose = dose_at(points, dwells) if len(points) else np.zeros(0)
         value = d2cc(dose, spacing)
         within = None if organ.d2cc is None or math.isnan(value) else bool(value <= organ.d2cc)
