@@ -161,8 +161,7 @@ def best_single(grouped: dict[view.Case, view.Records], method: str) -> view.Cas
 
     def score(case: view.Case) -> tuple[float, float]:
         records = grouped[case]
-        fitting = [c for c, entries in records.items() if any(r["fits"] for r in entries)]
-        top = max(fitting, default=0)
+        top = view.largest_fitting(records)
         reached = -view.unreached(records[top]) if top else -math.inf
         return median(view.feasible_maxima(records)), reached
 
@@ -174,8 +173,7 @@ def summary(grouped: dict[view.Case, view.Records], case: view.Case) -> dict[str
     the largest count that fits it."""
     records = grouped[case]
     at = view.at_maximum(records)
-    fitting = [c for c, entries in records.items() if any(r["fits"] for r in entries)]
-    top = max(fitting, default=0)
+    top = view.largest_fitting(records)
     entries = [r for r in records.get(top, []) if r["fits"]]
     return {
         "label": view.case_label(case),
@@ -183,7 +181,7 @@ def summary(grouped: dict[view.Case, view.Records], case: view.Case) -> dict[str
         "coverage": view.medians(at, view.coverage_at),
         "v100": view.medians(at, view.dose_value("V100")),
         "top": top,
-        "unreached": view.unreached(entries) if entries else math.nan,
+        "unreached": view.unreached(entries),
         "segments": entries[0]["segments"] if entries else 0,
     }
 

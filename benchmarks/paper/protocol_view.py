@@ -48,6 +48,11 @@ def by_case(raw: dict[str, Any], scenario: str) -> dict[Case, Records]:
     return grouped
 
 
+def largest_fitting(records: Records) -> int:
+    """The largest channels per group at which the group fits on some seed (0 if none)."""
+    return max((c for c, entries in records.items() if any(r["fits"] for r in entries)), default=0)
+
+
 def complete(record: dict[str, Any]) -> bool:
     """Whether the record planned every dwell segment and its plan passed the verifier."""
     return record["fits"] and record["reached"] == record["segments"] and record["verified"]
@@ -103,7 +108,7 @@ def dose_value(key: str) -> Callable[[dict[str, Any]], float]:
 
 def medians(records: Sequence[dict[str, Any]], value: Callable[[dict[str, Any]], float]) -> float:
     """The median of ``value`` over records (NaN when there are none)."""
-    return median([value(r) for r in records]) if records else math.nan
+    return median([value(r) for r in records])
 
 
 def unreached(records: Sequence[dict[str, Any]]) -> float:
