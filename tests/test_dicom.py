@@ -402,6 +402,8 @@ def test_bad_options_and_invalid_plans_write_nothing(fig8, study, tmp_path):
         (DicomOptions(material_hu=5000), "--material-hu"),
         (DicomOptions(transfer_tube=-1.0), "--transfer-tube"),
         (DicomOptions(lumen=50.0), "--lumen"),
+        (DicomOptions(air_kerma=-1.0), "--air-kerma"),  # library callers are checked too
+        (DicomOptions(source="nope"), "--source"),
     ):
         with pytest.raises(InputError, match=option):
             export_dicom(problem, plan, tmp_path / "out", options=options)

@@ -15,13 +15,11 @@ from rich.console import Console
 
 from ribbonplan.dose.dwells import (
     DEFAULT_AIR_KERMA,
-    DEFAULT_PRESCRIPTION,
     DEFAULT_SOURCE,
-    DEFAULT_STEP,
+    check_source,
     read_dwell_plan,
 )
 from ribbonplan.errors import InputError
-from ribbonplan.evaluation.dose import check_options
 from ribbonplan.exporters.dicom import DEFAULT_MATERIAL_HU, DEFAULT_VOXEL, DicomOptions
 from ribbonplan.exporters.dicom.common import PHANTOM, PHANTOM_NAME
 from ribbonplan.pipeline import InvalidPlanError, export_dicom
@@ -107,7 +105,7 @@ def run(args: argparse.Namespace) -> int:
         args.lumen, args.source or DEFAULT_SOURCE,
         DEFAULT_AIR_KERMA if args.air_kerma is None else args.air_kerma,
     )  # fmt: skip
-    check_options(options.source, DEFAULT_PRESCRIPTION, options.air_kerma, DEFAULT_STEP)
+    check_source(options.source, options.air_kerma)  # before the plan is verified
     console = Console()
     try:
         with naming_plan(args):

@@ -161,6 +161,17 @@ class DwellPlan:
         )
 
 
+def check_source(source: str, air_kerma: float) -> None:
+    """:class:`InputError` naming ``--air-kerma`` or ``--source`` unless the air-kerma
+    strength (U) is a finite number > 0 and ``source`` a shipped source's id."""
+    if not (math.isfinite(air_kerma) and air_kerma > 0):
+        raise InputError("--air-kerma", f"must be a finite number > 0 in U, got {air_kerma!r}")
+    try:
+        load_source(source)
+    except InputError as error:
+        raise InputError("--source", error.problem) from None
+
+
 def check_dwells(problem: Problem, channels: list[Channel], dwells: DwellPlan) -> None:
     """Raise InputError (field ``--dwells``) unless ``dwells`` belongs to this scenario and
     plan: the scenario's name, a dwell in every channel and none elsewhere, and every dwell

@@ -30,6 +30,7 @@ from ribbonplan.dose.dwells import (
     Dwell,
     DwellPlan,
     candidate_positions,
+    check_source,
     dose_at,
     gy_per_second,
 )
@@ -117,10 +118,7 @@ def check_options(
             raise InputError(option, f"must be a finite number > 0 in {unit}, got {value!r}")
     if not (math.isfinite(modulation) and modulation >= 0):
         raise InputError("--modulation", f"must be a finite number >= 0, got {modulation!r}")
-    try:
-        load_source(source)
-    except InputError as error:
-        raise InputError("--source", error.problem) from None
+    check_source(source, air_kerma)
 
 
 def candidate_dwells(problem: Problem, plan: Plan, step: float = DEFAULT_STEP) -> list[Dwell]:

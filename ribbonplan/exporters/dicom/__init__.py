@@ -28,7 +28,13 @@ from ribbonplan.channels import (
     check_transfer_tube,
     plan_channels,
 )
-from ribbonplan.dose.dwells import DEFAULT_AIR_KERMA, DEFAULT_SOURCE, DwellPlan, check_dwells
+from ribbonplan.dose.dwells import (
+    DEFAULT_AIR_KERMA,
+    DEFAULT_SOURCE,
+    DwellPlan,
+    check_dwells,
+    check_source,
+)
 from ribbonplan.dose.grid import plan_dose_grid
 from ribbonplan.errors import InputError
 from ribbonplan.geometry.shapes import from_manifold, shape_mesh, to_manifold
@@ -126,7 +132,8 @@ class DicomReport:
 
 def check_options(options: DicomOptions) -> None:
     """Raise InputError naming the option for a voxel size that is not a finite length > 0,
-    a material HU outside :data:`HU_RANGE` or a bad transfer tube length."""
+    a material HU outside :data:`HU_RANGE`, a bad transfer tube length, an air-kerma strength
+    that is not a finite number > 0 or an unknown source."""
     if not (math.isfinite(options.voxel) and options.voxel > 0):
         raise InputError("--voxel", f"must be a finite length > 0 in mm, got {options.voxel!r}")
     low, high = HU_RANGE
@@ -135,6 +142,7 @@ def check_options(options: DicomOptions) -> None:
             "--material-hu", f"must be an integer in [{low}, {high}] HU, got {options.material_hu}"
         )
     check_transfer_tube(options.transfer_tube)
+    check_source(options.source, options.air_kerma)
 
 
 def export_dicom(
