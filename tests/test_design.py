@@ -8,6 +8,7 @@ import contextlib
 import copy
 import io
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -15,12 +16,16 @@ import yaml
 
 from ribbonplan.cli import main
 from ribbonplan.design import DesignOptions, design
+from ribbonplan.design.rounds import dosed
 from ribbonplan.dose.statistics import d2cc
+from ribbonplan.evaluation.dose import DoseOptions
 from ribbonplan.evaluation.structures import organ_points
 from ribbonplan.geometry.inside import grid_points_inside
 from ribbonplan.io.plan import plan_to_dict, read_plan
 from ribbonplan.io.scenario import load_scenario, resolve_scenario_path
+from ribbonplan.problem import Problem
 from ribbonplan.status import SOLVED
+from ribbonplan.testing import implant_fig8_plan
 from ribbonplan.verifier import verify_plan
 
 from .independent_dose import dose_from_file
@@ -51,7 +56,15 @@ def designed(tmp_path_factory):
 
 @pytest.mark.parametrize("name", ["design-fig8", "design-oar"])
 def test_a_design_passes_an_independent_check(designed, name):
-    out = designed[name]
+    problem = check_design_folder(designed[name], name)
+    if name == "design-fig8":
+        assert normal_tissue_cc(problem, designed[name] / "dose" / "dwells.json", 7.0) <= 70.0
+
+
+def check_design_folder(out: Path, name: str) -> Problem:
+    """The design ``ribbonplan design`` wrote to ``out`` for the scenario ``name``, checked
+    from its files alone: its plan verified and solved, every ribbon loaded, V100 >= 95 % at
+    7 Gy and every organ's D2cc within its limit by an independent dose; its problem."""
     assert sorted(p.name for p in out.iterdir()) == sorted(
         [f"{name}-design.yaml", f"{name}-design.plan.json", "dose", "design.json"]
     )
@@ -70,8 +83,7 @@ def test_a_design_passes_an_independent_check(designed, name):
         assert d2cc(dose_from_file(dwells, organ.points), organ.spacing) <= organ.organ.d2cc
     report = json.loads((out / "design.json").read_text())
     assert report["candidates"] and report["rounds"][report["kept_round"]]["ribbons"]
-    if name == "design-fig8":
-        assert normal_tissue_cc(problem, dwells, 7.0) <= 70.0
+    return problem
 
 
 def test_the_design_does_not_depend_on_the_workers(designed):
@@ -83,6 +95,15 @@ def test_the_design_does_not_depend_on_the_workers(designed):
     ) as cluster:
         result = design(problem, DesignOptions(time_limit=10, scheduler=cluster.scheduler_address))
     assert json.loads(json.dumps(plan_to_dict(result.plan))) == expected
+
+
+def test_a_round_that_routes_no_ribbon_leaves_no_design():
+    problem = load_scenario("implant-fig8")
+    plan = implant_fig8_plan(problem)
+    log: dict = {}
+    names = {spec.name for spec in problem.ribbons}
+    assert dosed(problem, plan, names, DoseOptions(), log) is None
+    assert log["unloaded"] == []
 
 
 def _scenario(tmp_path, change, base: str = "design-fig8") -> str:

@@ -119,6 +119,21 @@ def test_a_limit_that_costs_coverage_is_refused_or_written_on_request(planned, t
     assert code == 0 and soft["optimizer"]["hard_organ_limits"] is False
 
 
+def test_a_limit_on_an_organ_under_2_cc_is_refused(planned, tmp_path, capsys):
+    _, found = planned
+    _, plan = found["implant-oar"]
+    text = Path(load_scenario("implant-oar").source).read_text()
+    small = tmp_path / "implant-oar.yaml"  # a bladder of 1.4 cm^3: no D2cc to limit
+    small.write_text(text.replace("radius: 14", "radius: 7"))
+    capsys.readouterr()
+    code, _ = dose(small, plan, tmp_path / "out")
+    error = capsys.readouterr().err.strip()
+    assert code == 1 and not (tmp_path / "out").exists()
+    assert "\n" not in error and "organs[1].d2cc: bladder holds 1." in error, error
+    code, soft = dose(small, plan, tmp_path / "soft", "--soft-organs")
+    assert code == 0 and soft["organs"][1]["D2cc"] is None
+
+
 def test_organ_d2cc_converges_on_cell_centres():
     """D2cc on the 1 mm cell centres within 1 % of a 0.25 mm grid, for an organ whose faces
     lie on grid planes (where grid nodes would drop a whole layer)."""

@@ -13,6 +13,7 @@ import numpy as np
 import pydicom
 import pytest
 import trimesh
+import yaml
 from pydicom.dataset import Dataset, FileMetaDataset
 from pydicom.uid import ExplicitVRLittleEndian, generate_uid
 
@@ -23,6 +24,8 @@ from ribbonplan.io.dicom_study import self_intersects
 from ribbonplan.io.scenario import load_scenario
 from ribbonplan.schema import Scenario
 from ribbonplan.testing import implant_fig8_plan
+
+from .test_design import check_design_folder
 
 CT_STORAGE = "1.2.840.10008.5.1.4.1.1.2"
 
@@ -114,7 +117,7 @@ ORIGIN, SPACING, SHAPE = np.array([-30.0, -30.0, -5.0]), np.array([0.25, 0.25, 1
 #: The shapes in LPS (mm): a box whose faces lie halfway between voxel centres, a sphere, an
 #: ellipsoid; their true volumes (mm^3).
 TRUE_VOLUMES = {"implant": 41 * 41 * 31, "tumour-1": 4 / 3 * np.pi * 8**3,
-                "organ-1-rectum": 4 / 3 * np.pi * 9 * 7 * 8}  # fmt: skip
+                "organ-1-rectum": 4 / 3 * np.pi * 10 * 8 * 8}  # fmt: skip
 
 
 def masks() -> dict[str, np.ndarray]:
@@ -124,7 +127,7 @@ def masks() -> dict[str, np.ndarray]:
     return {
         "Applicator": (np.abs(x) <= 20.5) & (np.abs(y) <= 20.5) & (z >= -0.5) & (z <= 30.5),
         "HR-CTV": (x - 5) ** 2 + (y + 3) ** 2 + (z - 15) ** 2 <= 8**2,
-        "Rectum": ((x + 10) / 9) ** 2 + ((y - 8) / 7) ** 2 + ((z - 12) / 8) ** 2 <= 1,
+        "Rectum": ((x + 10) / 10) ** 2 + ((y - 8) / 8) ** 2 + ((z - 12) / 8) ** 2 <= 1,
     }
 
 
@@ -161,6 +164,26 @@ def test_a_study_of_another_program_imports_within_its_volumes(third_party, tmp_
     assert min(abs(entry.center[2] - z) for z in (-0.5, 30.5)) < 0.01
     assert 18.5 <= entry.radius <= 20.0
     assert main(["inspect", str(tmp_path / "phantom.yaml")]) == 0
+
+
+def test_design_runs_on_a_study_of_another_program(third_party, tmp_path):
+    code, errors = run_import(
+        third_party, tmp_path / "phantom", "--implant", "Applicator", "--tumour", "HR-CTV",
+        "--organ", "Rectum:7", "--name", "phantom",
+    )  # fmt: skip
+    assert code == 0, errors
+    path = tmp_path / "phantom" / "phantom.yaml"
+    document = yaml.safe_load(path.read_text())
+    document["design"] |= {"max_ribbons": 2, "channels": [2, 3]}  # a small budget
+    # groups under the top face turn 90 degrees to reach the base: room above pi / 2
+    document["limits"]["max_total_curvature"] = 2.5
+    path.write_text(yaml.safe_dump(document))
+    errors = io.StringIO()
+    with contextlib.redirect_stderr(errors), contextlib.redirect_stdout(io.StringIO()):
+        code = main(["design", str(path), "--out", str(tmp_path / "design"),
+                     "--time-limit", "2", "-q"])  # fmt: skip
+    assert code == 0, errors.getvalue()
+    check_design_folder(tmp_path / "design", "phantom")
 
 
 def test_self_intersection_is_found():

@@ -57,14 +57,14 @@ class RoundOutcome:
 
     def summary(self) -> str:
         """One line on the round."""
+        not_routed = f", {len(self.unroutable)} not routed" if self.unroutable else ""
         if self.designed is None:
-            return "no group placed"
+            return "no group placed" + not_routed
         report = self.designed.dose.report
         return (
             f"{len(self.designed.problem.ribbons)} ribbons placed, V100 "
             f"{report['statistics']['all']['V100']:.1%}, normal tissue "
-            f"{report['normal_tissue']['V100_cc']:.1f} cm^3 at the prescription"
-            + (f", {len(self.unroutable)} not routed" if self.unroutable else "")
+            f"{report['normal_tissue']['V100_cc']:.1f} cm^3 at the prescription" + not_routed
         )
 
 
@@ -131,10 +131,10 @@ def dosed(
     dwell time (dosed again until none is left without), or None when no ribbon is left."""
     unloaded: list[str] = []
     while True:
-        problem = without_ribbons(placed, drop) if drop else placed
         log["unloaded"] = unloaded
-        if not problem.ribbons:
+        if {spec.name for spec in placed.ribbons} <= drop:
             return None
+        problem = without_ribbons(placed, drop) if drop else placed
         kept = replace(plan, ribbons=tuple(r for r in plan.ribbons if r.name not in drop))
         dose = plan_dose(problem, kept, dosing)
         loaded = {d.ribbon for d in dose.dwells.dwells if d.time > 0}

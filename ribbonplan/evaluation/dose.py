@@ -41,6 +41,7 @@ from ribbonplan.dose.dwells import (
 )
 from ribbonplan.dose.kernel import DwellKernel
 from ribbonplan.dose.optimize import Cap, Optimized, Penalty, Weights, optimize_dwell_times
+from ribbonplan.dose.statistics import D2CC_VOLUME
 from ribbonplan.errors import InputError
 from ribbonplan.plans import Plan
 from ribbonplan.problem import Problem
@@ -218,16 +219,22 @@ def lp_terms(
         Penalty("mucosa", found.mucosa, w.mucosa_level * p, _spread(w.mucosa, len(found.mucosa))),
     ]
     caps = []
-    for organ in found.organs:
+    for i, organ in enumerate(found.organs):
         limit, cells = organ.organ.d2cc, organ.lp_points
-        if limit is None or len(cells) == 0:
+        if limit is None:
             continue
         if soft_organs:
             penalties.append(Penalty(organ.organ.name, cells, limit, _spread(w.organ, len(cells))))
-        else:
-            volumes = np.full(len(cells), max(ORGAN_LP_GRID, found.spacing) ** 3)
-            if volumes.sum() >= 2000.0:
-                caps.append(Cap(organ.organ.name, cells, volumes, limit))
+            continue
+        volumes = np.full(len(cells), max(ORGAN_LP_GRID, found.spacing) ** 3)
+        if volumes.sum() < D2CC_VOLUME:
+            raise InputError(
+                f"organs[{i}].d2cc",
+                f"{organ.organ.name} holds {volumes.sum() / 1000:.2f} cm^3 on the LP's grid, "
+                "less than the 2 cm^3 D2cc is taken over: give it no limit, or soft organ "
+                "limits (soft_organs)",
+            )
+        caps.append(Cap(organ.organ.name, cells, volumes, limit))
     return penalties, caps
 
 
