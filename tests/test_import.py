@@ -20,6 +20,7 @@ from pydicom.uid import ExplicitVRLittleEndian, generate_uid
 from ribbonplan.cli import main
 from ribbonplan.exporters.dicom import DicomOptions, export_dicom
 from ribbonplan.geometry.shapes import build_shape
+from ribbonplan.io import dicom_study
 from ribbonplan.io.dicom_study import self_intersects
 from ribbonplan.io.scenario import load_scenario
 from ribbonplan.schema import Scenario
@@ -166,11 +167,12 @@ def test_a_study_of_another_program_imports_within_its_volumes(third_party, tmp_
     assert main(["inspect", str(tmp_path / "phantom.yaml")]) == 0
 
 
+DESIGN_BUDGET = ["--time-limit", "2", "-q"]
+
+
 def test_design_runs_on_a_study_of_another_program(third_party, tmp_path):
-    code, errors = run_import(
-        third_party, tmp_path / "phantom", "--implant", "Applicator", "--tumour", "HR-CTV",
-        "--organ", "Rectum:7", "--name", "phantom",
-    )  # fmt: skip
+    rois = ["--implant", "Applicator", "--tumour", "HR-CTV", "--organ", "Rectum:7"]
+    code, errors = run_import(third_party, tmp_path / "phantom", *rois, "--name", "phantom")
     assert code == 0, errors
     path = tmp_path / "phantom" / "phantom.yaml"
     document = yaml.safe_load(path.read_text())
@@ -180,16 +182,25 @@ def test_design_runs_on_a_study_of_another_program(third_party, tmp_path):
     path.write_text(yaml.safe_dump(document))
     errors = io.StringIO()
     with contextlib.redirect_stderr(errors), contextlib.redirect_stdout(io.StringIO()):
-        code = main(["design", str(path), "--out", str(tmp_path / "design"),
-                     "--time-limit", "2", "-q"])  # fmt: skip
+        code = main(["design", str(path), "--out", str(tmp_path / "design"), *DESIGN_BUDGET])
     assert code == 0, errors.getvalue()
     check_design_folder(tmp_path / "design", "phantom")
 
 
-def test_self_intersection_is_found():
+def test_self_intersection_is_found(monkeypatch):
     square = np.array([[0, 0], [1, 0], [1, 1], [0, 1]], float)
     assert not self_intersects(square)
     assert self_intersects(square[[0, 2, 1, 3]])  # a bow tie
+    angle = np.linspace(0, 2 * np.pi, 5000, endpoint=False)  # a contour of 5,000 points
+    circle = np.column_stack([np.cos(angle), np.sin(angle)])
+    assert not self_intersects(circle)
+    crossed = circle.copy()
+    crossed[[10, 2500]] = crossed[[2500, 10]]
+    assert self_intersects(crossed)
+    monkeypatch.setattr(dicom_study, "PAIRS_PER_BLOCK", 7)  # blocks of a row or two
+    cases = [(square, False), (square[[0, 2, 1, 3]], True), (circle[::50], False)]
+    for points, crossing in [*cases, (crossed[::10], True)]:
+        assert self_intersects(points) == crossing
 
 
 def edit(third_party: Path, tmp_path: Path, change) -> Path:

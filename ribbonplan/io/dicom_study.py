@@ -28,6 +28,8 @@ RT_STRUCTURE_SET_STORAGE = "1.2.840.10008.5.1.4.1.1.481.3"
 MAX_FILES = 20000
 #: Relative tolerance on the slice spacing and the in-plane orientation.
 GEOMETRY_TOLERANCE = 1e-3
+#: Edge pairs a self-intersection test compares at once (memory: about 100 bytes each).
+PAIRS_PER_BLOCK = 1 << 20
 
 
 @dataclass(frozen=True)
@@ -201,18 +203,20 @@ def _cross(u: np.ndarray, v: np.ndarray) -> np.ndarray:
 
 
 def self_intersects(polygon: np.ndarray) -> bool:
-    """Whether two non-adjacent edges of the closed polygon (n, 2) cross."""
+    """Whether two non-adjacent edges of the closed polygon (n, 2) cross; the edge pairs
+    are compared :data:`PAIRS_PER_BLOCK` at a time, so memory stays bounded."""
     a = polygon
     b = np.roll(polygon, -1, axis=0)
-    n = len(a)
-    d1 = b - a
-    ab = _cross(d1[:, None], a[None] - a[:, None])
-    ab2 = _cross(d1[:, None], b[None] - a[:, None])
-    cd = _cross(d1[None], a[:, None] - a[None])
-    cd2 = _cross(d1[None], b[:, None] - a[None])
-    crosses = (ab * ab2 < 0) & (cd * cd2 < 0)
+    n, d = len(a), b - a
     index = np.arange(n)
-    adjacent = (np.abs(index[:, None] - index[None]) <= 1) | (
-        np.abs(index[:, None] - index[None]) == n - 1
-    )
-    return bool(np.any(crosses & ~adjacent))
+    rows = max(1, PAIRS_PER_BLOCK // max(n, 1))
+    for first in range(0, n, rows):
+        i = index[first : first + rows, None]
+        edge_i, edge_j = d[i[:, 0], None], d[None]
+        crosses = (_cross(edge_i, a[None] - a[i]) * _cross(edge_i, b[None] - a[i]) < 0) & (
+            _cross(edge_j, a[i] - a[None]) * _cross(edge_j, b[i] - a[None]) < 0
+        )
+        gap = np.abs(i - index[None])
+        if np.any(crosses & (gap > 1) & (gap != n - 1)):
+            return True
+    return False
