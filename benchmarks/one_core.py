@@ -8,7 +8,11 @@ from __future__ import annotations
 import os
 import platform
 import shlex
+import statistics
+import subprocess
 import sys
+import time
+from collections.abc import Callable, Sequence
 from pathlib import Path
 
 for _variable in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
@@ -48,3 +52,28 @@ def command(module: str) -> str:
     """The command line of this run as typed from the repository root:
     ``python -m <module> <arguments>``."""
     return shlex.join(["python", "-m", module, *sys.argv[1:]])
+
+
+def timed_process(
+    arguments: Callable[[int], Sequence[str]], repeats: int
+) -> dict[str, float | list[float]]:
+    """The median wall time (s) of ``repeats`` fresh ``ribbonplan`` processes (run ``k``
+    given ``arguments(k)``), on this process's cores (one, once :func:`pin_one_core` ran),
+    every run's time and the largest resident memory (MiB) of any of them.
+
+    Raises:
+        RuntimeError: a run exits non-zero (naming the command and its last line of stderr).
+    """
+    seconds, memory = [], 0.0
+    for k in range(repeats):
+        command_line = [sys.executable, "-m", "ribbonplan.cli", *arguments(k)]
+        started = time.perf_counter()
+        process = subprocess.Popen(command_line, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+        errors = process.stderr.read().decode(errors="replace") if process.stderr else ""
+        _, status, usage = os.wait4(process.pid, 0)
+        seconds.append(time.perf_counter() - started)
+        memory = max(memory, usage.ru_maxrss / 1024.0)
+        if os.waitstatus_to_exitcode(status) != 0:
+            last = (errors.strip().splitlines() or [""])[-1]
+            raise RuntimeError(f"ribbonplan {shlex.join(arguments(k))} failed: {last}")
+    return {"seconds": statistics.median(seconds), "runs": seconds, "memory_mib": memory}

@@ -18,12 +18,10 @@ stays fast.
 """
 
 from importlib import import_module
-from importlib.metadata import PackageNotFoundError, version
 
-try:
-    __version__ = version("ribbonplan")
-except PackageNotFoundError:  # running from a source tree that is not installed
-    __version__ = "0.0.0+unknown"
+#: The package's version, read by the build from here (``pyproject.toml``: dynamic), so that
+#: the start needs no package metadata.
+__version__ = "0.1.0"
 
 #: The face: each name and the module it comes from.
 _FACE = {

@@ -183,3 +183,25 @@ def test_verify_imports_no_plotting_library(tmp_path):
     )
     code, loaded = modules_loaded("verify", "no-obstacle", str(plan))
     assert code == 0 and not loaded & {"plotly", "matplotlib"}
+
+
+#: Libraries of other commands (or of slow imports no command needs at its start).
+OTHER_COMMANDS = {
+    "plotly",
+    "matplotlib",
+    "pydicom",
+    "highspy",
+    "osqp",
+    "jinja2",
+    "skimage",
+    "dask",
+    "rt_utils",
+}
+
+
+@pytest.mark.parametrize("command", ["inspect", "plan"])
+def test_inspect_and_plan_import_only_what_they_use(tmp_path, command):
+    extra = ["--out", str(tmp_path / "plan.json"), "-q"] if command == "plan" else []
+    code, loaded = modules_loaded(command, "no-obstacle", *extra)
+    assert code == 0 and not loaded & OTHER_COMMANDS, loaded & OTHER_COMMANDS
+    assert ("clarabel" in loaded) == (command == "plan")

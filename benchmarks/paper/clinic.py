@@ -12,10 +12,6 @@ memory. Doses Gy, volumes cm^3, times s.
 
 from __future__ import annotations
 
-import os
-import statistics
-import subprocess
-import sys
 import tempfile
 import time
 from dataclasses import replace
@@ -23,6 +19,7 @@ from pathlib import Path
 from typing import Any
 
 from benchmarks import records
+from benchmarks.one_core import timed_process
 from benchmarks.stages import full_pipeline
 from ribbonplan.dose.optimize import Weights
 from ribbonplan.evaluation.dose import DoseOptions, plan_dose
@@ -74,25 +71,6 @@ def with_rectum(problem: Problem, limit: float) -> Problem:
     return replace(problem, scenario=Scenario.model_validate(document))
 
 
-def timed_command(arguments: list[str]) -> dict[str, float]:
-    """The median wall time (s) of :data:`REPEATS` fresh ``ribbonplan`` processes pinned to
-    this process's core, and the largest resident memory (MiB) of any of them."""
-    seconds, memory = [], 0.0
-    for _ in range(REPEATS):
-        started = time.perf_counter()
-        process = subprocess.Popen(
-            [sys.executable, "-m", "ribbonplan.cli", *arguments],
-            stdout=subprocess.DEVNULL,
-            stderr=subprocess.PIPE,
-        )
-        _, status, usage = os.wait4(process.pid, 0)
-        seconds.append(time.perf_counter() - started)
-        memory = max(memory, usage.ru_maxrss / 1024.0)
-        if os.waitstatus_to_exitcode(status) != 0:
-            raise RuntimeError(f"ribbonplan {' '.join(arguments)} failed")
-    return {"seconds": statistics.median(seconds), "runs": seconds, "memory_mib": memory}
-
-
 def clinic(config: Any) -> dict[str, Any]:
     """The experiment of the module docstring; ``config.seeds[0]`` plans the scenarios."""
     seed, cases, commands = config.seeds[0], [], []
@@ -117,7 +95,8 @@ def clinic(config: Any) -> dict[str, Any]:
                 )
             for extra in ([], ["--robustness"]):
                 out = Path(folder) / f"{name}-dose"
-                timing = timed_command(["dose", name, str(plan_file), "--out", str(out), *extra])
+                arguments = ["dose", name, str(plan_file), "--out", str(out), *extra]
+                timing = timed_process(lambda _k, a=arguments: a, REPEATS)
                 commands.append({"scenario": name, "options": extra, **timing})
     return {
         "scenario": ", ".join(SCENARIOS),

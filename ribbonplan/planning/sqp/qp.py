@@ -25,7 +25,6 @@ from typing import TYPE_CHECKING, Protocol
 
 import clarabel
 import numpy as np
-import osqp
 import scipy.sparse as sp
 
 from ribbonplan.planning.sqp.settings import SQPSettings
@@ -105,6 +104,8 @@ class OSQPQP(_BoxedQP):
 
     def __init__(self, model: Model, mu: float, settings: SQPSettings) -> None:
         super().__init__(model, mu)
+        import osqp  # here, not at the top: its import is slow and Clarabel is the default
+
         clock = time.perf_counter()
         self.solver = osqp.OSQP()
         self.solver.setup(
