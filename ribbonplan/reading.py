@@ -24,6 +24,12 @@ import yaml
 from ribbonplan.errors import InputError
 from ribbonplan.limits import MAX_MAGNITUDE, MAX_NESTING, MAX_TEXT_BYTES, MAX_VALUES
 
+#: PyYAML's safe loader, in C (libyaml) where PyYAML was built with it: the same documents,
+#: several times faster.
+YAML_LOADER = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
+#: libyaml's error for a document nested past its own limit (1000 levels).
+LIBYAML_TOO_DEEP = "exceeded maximum nesting depth"
+
 _BOMS = (
     (b"\xff\xfe\x00\x00", "UTF-32"),
     (b"\x00\x00\xfe\xff", "UTF-32"),
@@ -109,13 +115,16 @@ def parse_text(text: str, kind: str, error: type[InputError], name: str) -> Any:
     """JSON or YAML ``text`` as plain data; ``error`` naming ``name`` when it does not parse
     (including nesting past the parser's recursion limit)."""
     label = "JSON" if kind == "json" else "YAML"
+    too_deep = error("", f"is nested too deeply (the limit is {MAX_NESTING} levels)", name)
     try:
-        return json.loads(text) if kind == "json" else yaml.safe_load(text)
+        return json.loads(text) if kind == "json" else yaml.load(text, Loader=YAML_LOADER)
     except RecursionError:
-        raise error("", f"is nested too deeply (the limit is {MAX_NESTING} levels)", name) from None
+        raise too_deep from None
     except json.JSONDecodeError as problem:
         raise error("", f"is not JSON: {problem}", name) from None
     except yaml.YAMLError as problem:
+        if getattr(problem, "problem", None) == LIBYAML_TOO_DEEP:
+            raise too_deep from None
         first = str(problem).strip().splitlines()[0] if str(problem).strip() else "syntax"
         raise error("", f"is not valid YAML: {first}", name) from None
     except (ValueError, TypeError, OverflowError) as problem:  # bad dates, huge integers
