@@ -277,3 +277,19 @@ def test_invalid_yaml(tmp_path):
     path.write_text("format: [unclosed\n")
     with pytest.raises(ScenarioError, match="not valid YAML"):
         load_scenario(path)
+
+
+@pytest.mark.parametrize("name", ["implant-fig8", "two-walls"])
+def test_entry_surface_distance_is_exact_below_its_reach(name):
+    problem = load_scenario(name)
+    entry, mesh = problem.entry, problem.implant.mesh
+    rng = np.random.default_rng(0)
+    # points of the entry plane, on the implant's face and up to a fifth beyond its edge
+    scale = np.full(2, entry.radius) if entry.kind == "disk" else np.asarray(entry.half_size)
+    a, b = (rng.uniform(-1.2, 1.2, (400, 2)) * scale).T
+    points = entry.center + np.outer(a, entry.u) + np.outer(b, entry.v)
+    exact = np.abs(trimesh.proximity.signed_distance(mesh, points))
+    for reach in (0.05, 2.0):
+        found = entry.surface_distance(mesh, points, reach)
+        near = exact < reach
+        assert np.allclose(found[near], exact[near], atol=1e-9) and np.all(found[~near] >= reach)

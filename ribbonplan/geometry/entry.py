@@ -15,6 +15,9 @@ import trimesh
 from ribbonplan.geometry.shapes import circle_segments
 from ribbonplan.schema import Entry
 
+#: Point-triangle pairs :meth:`EntryRegion.surface_distance` measures at once.
+PAIRS_PER_BLOCK = 1 << 18
+
 
 @dataclass(frozen=True)
 class EntryRegion:
@@ -64,6 +67,25 @@ class EntryRegion:
     def plane_offset(self, points: np.ndarray) -> np.ndarray:
         """Signed distance (mm) of ``points`` (..., 3) from the plane, positive outside."""
         return (np.asarray(points) - self.center) @ self.normal
+
+    def surface_distance(
+        self, mesh: trimesh.Trimesh, points: np.ndarray, reach: float
+    ) -> np.ndarray:
+        """(m,) distance (mm) from each of ``points`` (m, 3), which lie on the plane, to the
+        surface of ``mesh``, exact where it is below ``reach`` mm and at least ``reach``
+        elsewhere: a surface point nearer than ``reach`` lies within ``reach`` of the plane,
+        so only the faces that come that near are measured, in blocks of pairs."""
+        offsets = self.plane_offset(mesh.vertices)[mesh.faces]
+        near = mesh.triangles[(offsets.min(axis=1) <= reach) & (offsets.max(axis=1) >= -reach)]
+        found = np.full(len(points), np.inf)
+        rows = max(1, PAIRS_PER_BLOCK // max(len(near), 1))
+        for first in range(0, len(points) if len(near) else 0, rows):
+            block = points[first : first + rows]
+            pairs = np.repeat(block, len(near), axis=0)
+            closest = trimesh.triangles.closest_point(np.tile(near, (len(block), 1, 1)), pairs)
+            gaps = np.linalg.norm(closest - pairs, axis=1).reshape(len(block), len(near))
+            found[first : first + rows] = gaps.min(axis=1)
+        return found
 
     def inside_margin(self, points: np.ndarray) -> np.ndarray:
         """How far (mm) the projections of ``points`` (..., 3) lie inside the region's edge.

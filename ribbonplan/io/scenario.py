@@ -169,13 +169,14 @@ def _ribbon_spec(scenario: Scenario, ribbon) -> RibbonSpec:
 
 def _check_entry_on_boundary(entry: EntryRegion, implant: trimesh.Trimesh) -> None:
     points = entry.sample_points()
-    distance = np.abs(trimesh.proximity.signed_distance(implant, points))
+    distance = entry.surface_distance(implant, points, ENTRY_ON_BOUNDARY_TOLERANCE)
     worst = int(np.argmax(distance))
     if distance[worst] > ENTRY_ON_BOUNDARY_TOLERANCE:
+        exact = abs(trimesh.proximity.signed_distance(implant, points[worst : worst + 1])[0])
         raise ScenarioError(
             f"entry.{entry.kind}",
             f"does not lie on the implant boundary: point {np.round(points[worst], 3).tolist()} "
-            f"is {distance[worst]:.3g} mm from it",
+            f"is {exact:.3g} mm from it",
         )
     probe = entry.center - entry.normal * min(1.0, _entry_extent(entry) / 4)
     if not implant.contains(probe[None])[0]:
