@@ -48,8 +48,8 @@ def build_shape(shape: Shape, label: str, base_dir: Path) -> ShapeGeometry:
     Raises:
         ScenarioError: a mesh file is missing, unreadable or not watertight.
     """
-    mesh = shape_mesh(shape, label, base_dir)
-    return ShapeGeometry(label, mesh, tuple(_shape_solids(shape, label, base_dir)))
+    mesh, solids = _mesh_and_solids(shape, label, base_dir)
+    return ShapeGeometry(label, mesh, tuple(solids))
 
 
 def shape_mesh(shape: Shape, label: str, base_dir: Path) -> trimesh.Trimesh:
@@ -70,21 +70,32 @@ def shape_mesh(shape: Shape, label: str, base_dir: Path) -> trimesh.Trimesh:
     return union_meshes(parts)
 
 
-def _shape_solids(shape: Shape, label: str, base_dir: Path) -> list[Solid]:
+def _mesh_and_solids(
+    shape: Shape, label: str, base_dir: Path
+) -> tuple[trimesh.Trimesh, list[Solid]]:
+    """The shape's mesh and solids, every mesh file read once."""
+    if shape.kind == "union":
+        parts = [
+            _mesh_and_solids(part, f"{label}.union[{i}]", base_dir)
+            for i, part in enumerate(shape.union)
+        ]
+        return union_meshes([mesh for mesh, _ in parts]), [s for _, part in parts for s in part]
+    mesh = shape_mesh(shape, label, base_dir)
+    return mesh, [_primitive_solid(shape, mesh)]
+
+
+def _primitive_solid(shape: Shape, mesh: trimesh.Trimesh) -> Solid:
+    """The solid of a shape other than a union: coal's exact primitive, or the BVH of a mesh
+    shape's ``mesh``."""
     kind = shape.kind
     if kind == "box":
-        return [box_solid(shape.box.center, shape.box.size, shape.box.rotation)]
+        return box_solid(shape.box.center, shape.box.size, shape.box.rotation)
     if kind == "cylinder":
         spec = shape.cylinder
-        return [cylinder_solid(spec.center, spec.axis, spec.radius, spec.height)]
+        return cylinder_solid(spec.center, spec.axis, spec.radius, spec.height)
     if kind == "sphere":
-        return [sphere_solid(shape.sphere.center, shape.sphere.radius)]
-    if kind == "mesh":
-        return [mesh_solid(load_mesh(shape.mesh.path, f"{label}.mesh.path", base_dir))]
-    solids: list[Solid] = []
-    for i, part in enumerate(shape.union):
-        solids.extend(_shape_solids(part, f"{label}.union[{i}]", base_dir))
-    return solids
+        return sphere_solid(shape.sphere.center, shape.sphere.radius)
+    return mesh_solid(mesh)
 
 
 def load_mesh(path: str, field: str, base_dir: Path) -> trimesh.Trimesh:
