@@ -21,7 +21,11 @@ from pathlib import Path
 
 import numpy as np
 from numpy.typing import ArrayLike
+from pydicom.charset import default_encoding
+from pydicom.datadict import tag_for_keyword
+from pydicom.dataelem import RawDataElement
 from pydicom.dataset import Dataset, FileMetaDataset
+from pydicom.tag import Tag
 from pydicom.uid import PYDICOM_IMPLEMENTATION_UID, ImplicitVRLittleEndian, generate_uid
 from pydicom.valuerep import DSfloat
 
@@ -54,6 +58,21 @@ def decimals(values: ArrayLike) -> list[float]:
     """Flat list of ``values`` rounded to :data:`DS_DECIMALS` decimals, for a DS attribute."""
     rounded = np.round(np.asarray(values, dtype=float).ravel(), DS_DECIMALS) + 0.0
     return [float(v) for v in rounded]
+
+
+def set_decimals(item: Dataset, keyword: str, values: ArrayLike) -> None:
+    """Set the DS attribute ``keyword`` of the sequence item ``item`` to the flat ``values``
+    as :func:`decimals` rounds them, encoded at once: the strings pydicom writes for those
+    floats (``repr``), joined by backslashes and padded to even length, as a raw element of
+    the Implicit VR Little Endian :func:`write_dataset` writes. ``item`` is marked as of that
+    encoding so that pydicom writes the bytes as they are (reading the attribute back parses
+    them into DS values). A contour of thousands of points then costs one element, not one
+    DS object per number."""
+    text = "\\".join(map(repr, decimals(values)))
+    value = text.encode("ascii") + b" " * (len(text) % 2)
+    tag = Tag(tag_for_keyword(keyword))
+    item[tag] = RawDataElement(tag, "DS", len(value), value, 0, True, True)
+    item.set_original_encoding(True, True, default_encoding)
 
 
 def decimal(value: float) -> DSfloat:

@@ -24,8 +24,8 @@ from .common import (
     RT_STRUCTURE_SET_STORAGE,
     Study,
     base_dataset,
-    decimals,
     referenced,
+    set_decimals,
     to_patient,
 )
 from .sections import section_loops
@@ -114,7 +114,7 @@ def _contours(roi: Roi, images: list[Dataset], heights: np.ndarray) -> Dataset:
         contour.ContourGeometricType = "CLOSED_PLANAR"
         contour.NumberOfContourPoints = len(points)
         contour.ContourNumber = len(contours) + 1
-        contour.ContourData = decimals(points)
+        set_decimals(contour, "ContourData", points)
         contours.append(contour)
     item = Dataset()
     item.ROIDisplayColor = list(COLOURS[roi.kind])
