@@ -23,8 +23,10 @@ from ribbonplan.problem import Problem
 
 from .dwells import DwellPlan, dose_at
 
-#: Points per block when the dose is evaluated on a grid (bounds the memory of the matrices).
-BLOCK = 20000
+#: Point-dwell pairs per block when the dose is evaluated on a grid: the engine's temporaries,
+#: a few (points, dwells) float64 matrices, stay about 1 MB each, within the processor's
+#: caches (blocks of 20000 points, about 3.5 MB each with 22 dwells, took twice as long).
+BLOCK_PAIRS = 1 << 17
 
 
 def grid_axes(bounds: ArrayLike, spacing: float, field: str = "coverage.grid") -> list[np.ndarray]:
@@ -78,8 +80,8 @@ def plan_dose_grid(problem: Problem, dwells: DwellPlan, spacing: float | None = 
     """The dose (Gy) of ``dwells`` (only those with a time) on the grid of ``spacing`` mm
     (default: the coverage grid, ``problem.coverage_grid``) over the bounding box of the
     implant, the tumours and the organs at risk, one grid step beyond it on every side (so
-    that every contour of theirs lies inside the grid), evaluated :data:`BLOCK` points at a
-    time."""
+    that every contour of theirs lies inside the grid), evaluated :data:`BLOCK_PAIRS`
+    point-dwell pairs at a time."""
     field = "coverage.grid" if spacing is None else "dose grid spacing"
     spacing = problem.coverage_grid if spacing is None else spacing
     active = DwellPlan(
@@ -89,8 +91,9 @@ def plan_dose_grid(problem: Problem, dwells: DwellPlan, spacing: float | None = 
     bounds = structure_bounds(problem) + np.array([[-spacing], [spacing]])
     axes = grid_axes(bounds, spacing, field)
     points = grid_points(axes)
+    block = max(1, BLOCK_PAIRS // max(len(active.dwells), 1))
     dose = np.concatenate(
-        [dose_at(points[i : i + BLOCK], active) for i in range(0, len(points), BLOCK)]
+        [dose_at(points[i : i + block], active) for i in range(0, len(points), block)]
     )
     sizes = [len(a) for a in axes]
     return DoseGrid(axes, spacing, dose.reshape(sizes[::-1]).transpose())
