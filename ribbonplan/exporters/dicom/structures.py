@@ -69,21 +69,26 @@ def structure_set(
     ds.StructureSetLabel = "ribbonplan"
     ds.StructureSetName = study.description[:64]
     ds.StructureSetDate, ds.StructureSetTime = study.date, study.time
-    ds.ReferencedFrameOfReferenceSequence = Sequence([_frame_of_reference(images, study)])
+    # one item per image, shared by the frame of reference and every contour on the image
+    # (items are written, never changed)
+    image_items = [referenced(CT_IMAGE_STORAGE, image.SOPInstanceUID) for image in images]
+    series_uid = images[0].SeriesInstanceUID
+    ds.ReferencedFrameOfReferenceSequence = Sequence(
+        [_frame_of_reference(series_uid, image_items, study)]
+    )
     ds.StructureSetROISequence = Sequence([_roi_item(roi, study) for roi in rois])
-    ds.ROIContourSequence = Sequence([_contours(roi, images, heights) for roi in rois])
+    ds.ROIContourSequence = Sequence([_contours(roi, image_items, heights) for roi in rois])
     ds.RTROIObservationsSequence = Sequence([_observation(roi) for roi in rois])
     ds.ApprovalStatus = "UNAPPROVED"
     return ds
 
 
-def _frame_of_reference(images: list[Dataset], study: Study) -> Dataset:
-    """The frame of reference with the CT series and every image of it."""
+def _frame_of_reference(series_uid: str, image_items: list[Dataset], study: Study) -> Dataset:
+    """The frame of reference with the CT series ``series_uid`` and every image of it (the
+    items referencing them)."""
     series = Dataset()
-    series.SeriesInstanceUID = images[0].SeriesInstanceUID
-    series.ContourImageSequence = Sequence(
-        [referenced(CT_IMAGE_STORAGE, image.SOPInstanceUID) for image in images]
-    )
+    series.SeriesInstanceUID = series_uid
+    series.ContourImageSequence = Sequence(image_items)
     study_item = referenced("1.2.840.10008.3.1.2.3.1", study.study_uid)
     study_item.RTReferencedSeriesSequence = Sequence([series])
     item = Dataset()
@@ -102,15 +107,14 @@ def _roi_item(roi: Roi, study: Study) -> Dataset:
     return item
 
 
-def _contours(roi: Roi, images: list[Dataset], heights: np.ndarray) -> Dataset:
-    """The ROI Contour item: one CLOSED_PLANAR contour per loop of the mesh's sections."""
+def _contours(roi: Roi, image_items: list[Dataset], heights: np.ndarray) -> Dataset:
+    """The ROI Contour item: one CLOSED_PLANAR contour per loop of the mesh's sections, each
+    referencing its image by ``image_items[k]`` (the item of slice k, at ``heights[k]`` mm)."""
     contours = []
     for k, xy in section_loops(roi.mesh, heights):
         points = to_patient(np.column_stack([xy, np.full(len(xy), heights[k])]))
         contour = Dataset()
-        contour.ContourImageSequence = Sequence(
-            [referenced(CT_IMAGE_STORAGE, images[k].SOPInstanceUID)]
-        )
+        contour.ContourImageSequence = Sequence([image_items[k]])
         contour.ContourGeometricType = "CLOSED_PLANAR"
         contour.NumberOfContourPoints = len(points)
         contour.ContourNumber = len(contours) + 1
