@@ -21,6 +21,7 @@ import pydicom
 import pytest
 import trimesh
 from matplotlib.path import Path as Polygon
+from pydicom.dataset import Dataset
 
 from ribbonplan.channels import plan_channels
 from ribbonplan.cli import main
@@ -29,8 +30,9 @@ from ribbonplan.dose.grid import plan_dose_grid
 from ribbonplan.errors import InputError
 from ribbonplan.evaluation.dose import candidate_dwells
 from ribbonplan.exporters.dicom import DicomOptions, check_dwells, export_dicom
+from ribbonplan.exporters.dicom.common import decimals, set_decimals, write_dataset
 from ribbonplan.exporters.dicom.ct import AIR_HU, DEFAULT_MATERIAL_HU, WATER_HU
-from ribbonplan.exporters.dicom.sections import section_loops
+from ribbonplan.exporters.dicom.sections import _chain, _cycles, section_loops
 from ribbonplan.exporters.stl import corner_radius
 from ribbonplan.io.plan import write_plan
 from ribbonplan.io.scenario import load_scenario
@@ -509,3 +511,36 @@ def test_sections_of_a_box_are_its_rectangle_and_a_touching_slice_has_none():
     for _, xy in loops:
         assert len(xy) == 4  # the corners: the triangles' collinear cut points are dropped
         assert np.allclose(np.sort(np.abs(xy), axis=0), [[2, 3]] * 4)
+
+
+def test_the_vectorised_loops_are_the_loops_the_walk_finds():
+    rng = np.random.default_rng(7)
+    for count in (3, 10, 200):
+        nodes = rng.permutation(count + 5)[:count]  # five nodes without edges
+        cuts = np.sort(rng.choice(np.arange(1, count), size=count // 4, replace=False))
+        cycles = [c for c in np.split(nodes, cuts) if len(c) >= 2]
+        edges = np.concatenate([np.column_stack([c, np.roll(c, -1)]) for c in cycles])
+        ends = edges[rng.permutation(len(edges))]
+        ends = np.where(rng.random((len(ends), 1)) < 0.5, ends, ends[:, ::-1])
+        order, lengths = _cycles(ends, count + 5)
+        walked = _chain(ends, count + 5)
+        assert np.array_equal(order, np.concatenate(walked))
+        assert lengths.tolist() == [len(loop) for loop in walked]
+    assert _cycles(np.array([[0, 1], [1, 2]]), 3) is None  # a path, not a cycle
+
+
+def test_set_decimals_writes_the_ds_strings_of_the_rounded_values(tmp_path):
+    values = np.array([[-12.34567, 0.00004, 100.0], [-0.0, 1e-4, 2.5e9 + 0.12345]])
+    ds = Dataset()
+    ds.SOPClassUID, ds.SOPInstanceUID = "1.2.840.10008.5.1.4.1.1.481.3", "1.2.3.4"
+    item = Dataset()
+    set_decimals(item, "ContourData", values)
+    ds.ROIContourSequence = [Dataset()]
+    ds.ROIContourSequence[0].ContourSequence = [item]
+    write_dataset(ds, tmp_path / "rs.dcm")
+    back = pydicom.dcmread(tmp_path / "rs.dcm").ROIContourSequence[0].ContourSequence[0]
+    expected = [str(pydicom.valuerep.DS(v)) for v in decimals(values)]
+    assert [str(v) for v in back.ContourData] == expected == [str(v) for v in item.ContourData]
+    assert max(len(v) for v in expected) <= 16
+    with pytest.raises(ValueError, match="ContourData"):
+        set_decimals(Dataset(), "ContourData", [1.0, np.nan])

@@ -38,6 +38,9 @@ PHANTOM_NAME = "ribbonplan^phantom"
 MANUFACTURER = "ribbonplan"
 #: Digits after the decimal point of decimal strings (DS): 0.1 um, within DS's 16 characters.
 DS_DECIMALS = 4
+#: Magnitude below which a value with :data:`DS_DECIMALS` decimals fits in DS's 16 characters
+#: (sign, 10 digits, point, 4 decimals).
+DS_LIMIT = 1e10
 
 CT_IMAGE_STORAGE = "1.2.840.10008.5.1.4.1.1.2"
 RT_STRUCTURE_SET_STORAGE = "1.2.840.10008.5.1.4.1.1.481.3"
@@ -56,8 +59,12 @@ def to_patient(points: ArrayLike) -> np.ndarray:
 
 def decimals(values: ArrayLike) -> list[float]:
     """Flat list of ``values`` rounded to :data:`DS_DECIMALS` decimals, for a DS attribute."""
-    rounded = np.round(np.asarray(values, dtype=float).ravel(), DS_DECIMALS) + 0.0
-    return [float(v) for v in rounded]
+    return _rounded(values).tolist()
+
+
+def _rounded(values: ArrayLike) -> np.ndarray:
+    """(n,) the flat ``values`` rounded to :data:`DS_DECIMALS` decimals (no -0.0)."""
+    return np.round(np.asarray(values, dtype=float).ravel(), DS_DECIMALS) + 0.0
 
 
 def set_decimals(item: Dataset, keyword: str, values: ArrayLike) -> None:
@@ -67,8 +74,15 @@ def set_decimals(item: Dataset, keyword: str, values: ArrayLike) -> None:
     the Implicit VR Little Endian :func:`write_dataset` writes. ``item`` is marked as of that
     encoding so that pydicom writes the bytes as they are (reading the attribute back parses
     them into DS values). A contour of thousands of points then costs one element, not one
-    DS object per number."""
-    text = "\\".join(map(repr, decimals(values)))
+    DS object per number.
+
+    Raises:
+        ValueError: a value is not finite or not under :data:`DS_LIMIT` in magnitude.
+    """
+    rounded = _rounded(values)
+    if not np.all(np.abs(rounded) < DS_LIMIT):
+        raise ValueError(f"{keyword}: a value is not finite or not under {DS_LIMIT:g}")
+    text = "\\".join(map(repr, rounded.tolist()))
     value = text.encode("ascii") + b" " * (len(text) % 2)
     tag = Tag(tag_for_keyword(keyword))
     item[tag] = RawDataElement(tag, "DS", len(value), value, 0, True, True)
