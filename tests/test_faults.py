@@ -5,6 +5,7 @@ same output leave one complete, valid result of one of them."""
 from __future__ import annotations
 
 import json
+import os
 import shutil
 import signal
 import subprocess
@@ -16,13 +17,14 @@ import pytest
 import trimesh
 import yaml
 
+from ribbonplan.io.files import PAUSE_BEFORE_COMMIT
 from ribbonplan.io.plan import read_plan, write_plan
 from ribbonplan.io.scenario import load_scenario, resolve_scenario_path
 from ribbonplan.testing import plan_of, steps_to_entry
 
 RIBBONPLAN = [sys.executable, "-m", "ribbonplan.cli"]
-#: Seconds after the start at which a run is killed: after start-up, before it writes.
-KILL_AFTER = 1.2
+#: Seconds a run may take to stage its outputs before a test gives up on it.
+STAGING_TIMEOUT = 120.0
 
 
 @pytest.fixture(scope="module")
@@ -38,18 +40,29 @@ def files(tmp_path_factory):
     return folder
 
 
-def start(*args: object) -> subprocess.Popen:
+def start(*args: object, env: dict[str, str] | None = None) -> subprocess.Popen:
     return subprocess.Popen(
-        [*RIBBONPLAN, *map(str, args)], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE
+        [*RIBBONPLAN, *map(str, args)],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        env=env,
     )
 
 
-def killed(process: subprocess.Popen, after: float = KILL_AFTER) -> bool:
-    """Send SIGKILL ``after`` seconds in; whether the run was still going (and so killed)."""
-    time.sleep(after)
+def kill_when_staged(tmp_path: Path, *args: object) -> None:
+    """Run a command that pauses once its outputs are staged (the test hook of
+    :mod:`ribbonplan.io.files`) and ``kill -9`` it there; fail when it never gets there."""
+    marker = tmp_path / "staged"
+    process = start(*args, env=os.environ | {PAUSE_BEFORE_COMMIT: str(marker)})
+    deadline = time.monotonic() + STAGING_TIMEOUT
+    while not marker.exists() and process.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.02)
     process.send_signal(signal.SIGKILL)
     process.wait()
-    return process.returncode == -signal.SIGKILL
+    errors = process.stderr.read().decode() if process.stderr else ""
+    assert marker.exists(), f"the run never staged its outputs: {errors}"
+    assert process.returncode == -signal.SIGKILL, "the run ended before the kill"
+    marker.unlink()
 
 
 def contents(folder: Path) -> dict[str, bytes]:
@@ -57,6 +70,11 @@ def contents(folder: Path) -> dict[str, bytes]:
     return {
         str(p.relative_to(folder)): p.read_bytes() for p in sorted(folder.rglob("*")) if p.is_file()
     }
+
+
+def visible(files: dict[str, bytes]) -> dict[str, bytes]:
+    """``files`` without what lies in hidden folders (a killed run's staging)."""
+    return {name: data for name, data in files.items() if not name.startswith(".")}
 
 
 def run(*args: object) -> None:
@@ -68,8 +86,8 @@ def test_plan_kill_and_concurrent_writers(files, tmp_path):
     out = tmp_path / "plan.json"
     shutil.copy(files / "p.json", out)
     earlier = out.read_bytes()
-    if killed(start("plan", files / "s.yaml", "--out", out, "--seed", 1, "-q")):
-        assert out.read_bytes() == earlier
+    kill_when_staged(tmp_path, "plan", files / "s.yaml", "--out", out, "--seed", 1, "-q")
+    assert out.read_bytes() == earlier
     writers = [start("plan", files / "s.yaml", "--out", out, "--seed", s, "-q") for s in (2, 3)]
     assert [w.wait(timeout=300) for w in writers] == [0, 0]
     plan = read_plan(out)  # complete and valid: one writer's plan
@@ -86,8 +104,9 @@ def test_export_kill_and_concurrent_writers(files, tmp_path):
     out = tmp_path / "out"
     shutil.copytree(tmp_path / "1.75", out)
     earlier = contents(out)
-    if killed(start("export", files / "s.yaml", files / "p.json", "--out", out, "--lumen", "1.7")):
-        assert contents(out) == earlier  # the staging folder it left is hidden in out: no files
+    arguments = [files / "s.yaml", files / "p.json", "--out", out, "--lumen", "1.7"]
+    kill_when_staged(tmp_path, "export", *arguments)
+    assert visible(contents(out)) == earlier  # what it staged is hidden in out, moved in never
     writers = [
         start("export", files / "s.yaml", files / "p.json", "--out", out, "--lumen", lumen)
         for lumen in references
@@ -108,8 +127,8 @@ def test_dose_kill_and_concurrent_writers(files, tmp_path):
     out = tmp_path / "dose"
     run("dose", files / "s.yaml", files / "p.json", "--out", out, "--prescription", 5)
     earlier = contents(out)
-    if killed(start("dose", files / "s.yaml", files / "p.json", "--out", out)):
-        assert contents(out) == earlier
+    kill_when_staged(tmp_path, "dose", files / "s.yaml", files / "p.json", "--out", out)
+    assert visible(contents(out)) == earlier
     writers = [
         start("dose", files / "s.yaml", files / "p.json", "--out", out, "--prescription", gy)
         for gy in (6, 8)

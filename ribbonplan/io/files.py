@@ -22,6 +22,7 @@ from __future__ import annotations
 import os
 import shutil
 import tempfile
+import time
 from collections.abc import Callable, Iterable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
@@ -29,6 +30,12 @@ from pathlib import Path
 from ribbonplan.errors import OutputError
 
 _STAGING = ".staging-"
+#: Test hook: when this environment variable names a file, a writer creates that file once
+#: its outputs are staged and then waits :data:`PAUSE_SECONDS` before moving them in, so that
+#: a test can kill it exactly there (``tests/test_faults.py``).
+PAUSE_BEFORE_COMMIT = "RIBBONPLAN_TEST_PAUSE_BEFORE_COMMIT"
+#: How long the test hook waits (s).
+PAUSE_SECONDS = 120.0
 
 
 def write_atomically(target: Path, write: Callable[[Path], object]) -> Path:
@@ -45,6 +52,7 @@ def write_atomically(target: Path, write: Callable[[Path], object]) -> Path:
     with _staging(target.parent, target.name, str(target)) as staging:
         temporary = staging / target.name
         write(temporary)
+        _pause_if_asked()
         os.replace(temporary, target)
     return target
 
@@ -69,6 +77,7 @@ def staged_directory(target: Path) -> Iterator[Path]:
         remove_stale_staging(target.parent, target.name)  # of runs before target existed
     with _staging(where, name, str(target)) as staging:
         yield staging
+        _pause_if_asked()
         target.mkdir(exist_ok=True)
         with _locked(target):
             entries = sorted(staging.iterdir())
@@ -184,6 +193,14 @@ def _check_kind(destination: Path, want_folder: bool, field: str) -> None:
             f"{str(destination)!r} is a {old} where this command writes a {new}; move it away "
             "(nothing was written)",
         )
+
+
+def _pause_if_asked() -> None:
+    """The test hook of :data:`PAUSE_BEFORE_COMMIT`."""
+    marker = os.environ.get(PAUSE_BEFORE_COMMIT)
+    if marker:
+        Path(marker).touch()
+        time.sleep(PAUSE_SECONDS)
 
 
 def _move_in(source: Path, destination: Path, staging: Path) -> None:
