@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import time
+from pathlib import Path
 
 import pytest
 
@@ -18,9 +19,20 @@ from ribbonplan.starts import best_start, plan_starts, start_settings
 from ribbonplan.status import SOLVED
 
 
-def slow_square(value: int) -> int:
-    """``value ** 2``, later for smaller values (so that tasks finish out of order)."""
-    time.sleep(0.05 * (4 - value))
+def square(value: int) -> int:
+    """``value ** 2``."""
+    return value**2
+
+
+def square_in_turn(task: tuple[int, str, int | None]) -> int:
+    """``value ** 2`` of ``task = (value, folder, after)``, once the task ``after`` (when not
+    None) has left its mark in ``folder`` (waiting at most a minute); then leaves its own."""
+    value, folder, after = task
+    deadline = time.monotonic() + 60.0
+    while after is not None and not (Path(folder) / str(after)).exists():
+        assert time.monotonic() < deadline, f"task {after} never finished"
+        time.sleep(0.01)
+    (Path(folder) / str(value)).touch()
     return value**2
 
 
@@ -34,28 +46,29 @@ def cluster():
 
 
 @pytest.mark.parametrize("workers", [1, 2])
-def test_map_ordered_keeps_the_items_order(workers):
+def test_map_ordered_keeps_the_items_order(workers, tmp_path):
+    # with two workers, task 0 waits for task 4, which the other worker reaches after 1 to 3
+    tasks = [(k, str(tmp_path), 4 if k == 0 and workers == 2 else None) for k in range(5)]
     finished = []
     results = parallel.map_ordered(
-        slow_square, range(5), workers, on_result=lambda i, r: finished.append(i)
+        square_in_turn, tasks, workers, on_result=lambda i, r: finished.append(i)
     )
-    assert results == [0, 1, 4, 9, 16] and sorted(finished) == [0, 1, 2, 3, 4]
-    if workers == 2:
-        assert finished != [0, 1, 2, 3, 4]  # they did finish out of order
+    assert results == [0, 1, 4, 9, 16]
+    assert finished == ([1, 2, 3, 4, 0] if workers == 2 else [0, 1, 2, 3, 4])
 
 
 def test_map_ordered_on_a_dask_cluster(cluster):
-    assert parallel.map_ordered(slow_square, range(5), scheduler=cluster.scheduler_address) == [
+    assert parallel.map_ordered(square, range(5), scheduler=cluster.scheduler_address) == [
         0, 1, 4, 9, 16,
     ]  # fmt: skip
 
 
 def test_bad_worker_count_and_unreachable_scheduler(monkeypatch):
     with pytest.raises(InputError, match="--workers"):
-        parallel.map_ordered(slow_square, range(3), workers=0)
+        parallel.map_ordered(square, range(3), workers=0)
     monkeypatch.setattr(parallel, "SCHEDULER_TIMEOUT", 1.0)
     with pytest.raises(InputError, match=r"--scheduler.*cannot reach"):
-        parallel.map_ordered(slow_square, range(3), scheduler="tcp://127.0.0.1:9")
+        parallel.map_ordered(square, range(3), scheduler="tcp://127.0.0.1:9")
 
 
 def test_start_settings_vary_seed_and_order():
