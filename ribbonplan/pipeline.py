@@ -3,7 +3,9 @@
 This is the one place where the stages are put together; the command line, the benchmarks
 and the package face (:mod:`ribbonplan`) call it. Every plan it returns has passed the
 verifier: a ribbon that does not (a planner bug, logged as an error) is marked ``failed``
-with the rule it breaks as its reason. Lengths are millimetres, angles radians, times
+with the rule it breaks as its reason. The optimizer verifies the ribbons it returns
+(:attr:`~ribbonplan.planning.sqp.SQPResult.valid`); when they passed, the plan made of them
+is not verified a second time. Lengths are millimetres, angles radians, times
 seconds.
 """
 
@@ -134,7 +136,10 @@ def run(
     optimized = optimize(problem, rrt_result, sqp or SQPSettings())
     for message in optimized.messages:
         log.warning("%s", message)
-    return PipelineResult(mark_failed(problem, optimized.to_plan(problem)), rrt_result, optimized)
+    plan = optimized.to_plan(problem)
+    if optimized.valid is not True:  # else the optimizer verified these very ribbons
+        plan = mark_failed(problem, plan)
+    return PipelineResult(plan, rrt_result, optimized)
 
 
 def plan(

@@ -12,6 +12,7 @@ from ribbonplan import pipeline
 from ribbonplan.planning.rrt import RRTSettings
 from ribbonplan.status import FAILED, SOLVED
 from ribbonplan.testing import plan_of, steps_to_entry, straight_steps
+from ribbonplan.verifier import verify_plan
 
 
 @pytest.fixture(scope="module")
@@ -56,6 +57,14 @@ def test_straight_start_runs_no_rrt(no_obstacle):
     assert result.rrt is None and result.sqp is not None
     assert result.plan.status == SOLVED and ribbonplan.verify(no_obstacle, result.plan).valid
     assert result.stage_lines()[0].startswith("SQP ")
+
+
+def test_a_plan_the_optimizer_verified_is_not_verified_again(no_obstacle, monkeypatch):
+    calls = []
+    monkeypatch.setattr(pipeline, "verify_plan", lambda *a: calls.append(a) or None)
+    result = pipeline.run(no_obstacle, rrt=RRTSettings(seed=0))
+    assert result.sqp.valid is True and calls == []  # the optimizer's own check counts
+    assert result.plan.status == SOLVED and verify_plan(no_obstacle, result.plan).valid
 
 
 def test_unknown_stage_is_a_value_error(no_obstacle):
