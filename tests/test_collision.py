@@ -388,6 +388,25 @@ def test_pairwise_matches_brute_force(seed, cutoff):
     check_witnesses(best)
 
 
+@pytest.mark.parametrize("cutoff", [0.0, 1.5])
+def test_pairs_between_groups_are_the_pairwise_distances_of_each_two_groups(cutoff):
+    pieces = col.ConvexPieces(random_pieces(np.random.default_rng(5), 60, 14))
+    group = np.repeat([0, 1, 2, 3], [20, 5, 25, 10])
+    ia, ib, batch = col.pairwise_distances_between_groups(pieces, group, cutoff)
+    expected = []
+    for a in range(4):
+        for b in range(a + 1, 4):
+            first, second = np.flatnonzero(group == a), np.flatnonzero(group == b)
+            ja, jb, part = col.pairwise_distances(
+                pieces.subset(first), pieces.subset(second), cutoff
+            )
+            expected.append((first[ja], second[jb], part.distance, part.normal))
+    got = (ia, ib, batch.distance, batch.normal)
+    for found, wanted in zip(got, zip(*expected, strict=True), strict=True):
+        np.testing.assert_array_equal(found, np.concatenate(wanted))
+    check_witnesses(batch)
+
+
 def test_min_distance_between_many_candidates(count_calls):
     rng = np.random.default_rng(4)
     a = col.ConvexPieces(random_pieces(rng, 150, 40))

@@ -31,6 +31,7 @@ __all__ = [
     "distances_to_solid",
     "min_distance_between",
     "pairwise_distances",
+    "pairwise_distances_between_groups",
     "piece_convex",
 ]
 
@@ -488,6 +489,32 @@ def pairwise_distances(
     """
     ia, ib, _ = _candidate_pairs(pieces_a, pieces_b, cutoff)
     batch = _NarrowPhase().pairs(pieces_a, pieces_b, ia, ib)
+    keep = batch.distance < cutoff
+    return ia[keep], ib[keep], batch.take(keep)
+
+
+def pairwise_distances_between_groups(
+    pieces: ConvexPieces, group: np.ndarray, cutoff: float
+) -> tuple[np.ndarray, np.ndarray, DistanceBatch]:
+    """Every pair (pieces[i], pieces[j]) with ``group[i] < group[j]`` whose signed distance is
+    < cutoff mm: :func:`pairwise_distances` of each two groups, in one broad phase.
+
+    Args:
+        pieces: P pieces.
+        group: (P,) integer group of each piece (a ribbon).
+        cutoff: the largest distance reported (mm).
+
+    Returns:
+        index_i (K,), index_j (K,) into ``pieces``, sorted by (group i, group j, i, j), and a
+        DistanceBatch (M = K) whose "piece" is pieces[index_i] and "other" pieces[index_j]
+        (normals point from j towards i).
+    """
+    ia, ib, _ = _candidate_pairs(pieces, pieces, cutoff)
+    apart = group[ia] < group[ib]
+    ia, ib = ia[apart], ib[apart]
+    order = np.lexsort((ib, ia, group[ib], group[ia]))
+    ia, ib = ia[order], ib[order]
+    batch = _NarrowPhase().pairs(pieces, pieces, ia, ib)
     keep = batch.distance < cutoff
     return ia[keep], ib[keep], batch.take(keep)
 

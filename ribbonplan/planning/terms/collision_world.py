@@ -25,6 +25,7 @@ from ribbonplan.geometry.collision import (
     boundary_clearance,
     distances_to_solid,
     pairwise_distances,
+    pairwise_distances_between_groups,
 )
 from ribbonplan.geometry.ribbon import (
     RibbonSpec,
@@ -255,16 +256,9 @@ class CollisionWorld:
         return self._fixed(p, batch.take(keep), ia[keep], ib[keep])
 
     def _ribbons(self, p: RibbonPieces) -> Contacts:
-        parts = []
-        ribbons = [r for r, v in enumerate(p.vertices) if len(v)]
-        for n, a in enumerate(ribbons):
-            for b in ribbons[n + 1 :]:
-                ia, ib, batch = pairwise_distances(
-                    p.pieces.subset(p.owner == a), p.pieces.subset(p.owner == b), self.reach
-                )
-                ra, rb = np.full(len(ia), a), np.full(len(ib), b)
-                parts.append(Contacts.of_batch(ra, ia, rb, ib, batch, self.need(ra, rb)))
-        return Contacts.concatenate(parts)
+        ia, ib, batch = pairwise_distances_between_groups(p.pieces, p.owner, self.reach)
+        ra, rb = p.owner[ia], p.owner[ib]
+        return Contacts.of_batch(ra, p.index[ia], rb, p.index[ib], batch, self.need(ra, rb))
 
 
 _POINT = coal.Sphere(1e-9)

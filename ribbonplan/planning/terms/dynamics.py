@@ -25,8 +25,7 @@ _STEP_MAP[0, 0], _STEP_MAP[5, 1], _STEP_MAP[3, 2] = 1.0, 1.0, 1.0
 def dynamics_residual(poses: np.ndarray, steps: np.ndarray) -> np.ndarray:
     """(T, 6) residuals ``log(X[i+1]^-1 X[i] exp(twist(u_i)))`` (mm, rad) of poses (T+1, 4, 4)
     and steps (T, 3)."""
-    ends = poses[:-1] @ step_transform(steps)
-    return lie.log(lie.inverse(poses[1:]) @ ends)
+    return _residual(poses[:-1], poses[1:], steps)
 
 
 def dynamics_jacobians(
@@ -42,12 +41,26 @@ def dynamics_jacobians(
     Returns:
         ``(J_prev (T, 6, 6), J_next (T, 6, 6), J_u (T, 6, 3))``.
     """
-    ends = poses[:-1] @ step_transform(steps)
-    residual = lie.log(lie.inverse(poses[1:]) @ ends)
+    _, prev, nxt, du = _residual_and_jacobians(poses[:-1], poses[1:], steps)
+    return prev, nxt, du
+
+
+def _residual(before: np.ndarray, after: np.ndarray, steps: np.ndarray) -> np.ndarray:
+    """(N, 6) residuals of N steps (N, 3) from poses ``before`` to poses ``after`` (N, 4, 4)."""
+    ends = before @ step_transform(steps)
+    return lie.log(lie.inverse(after) @ ends)
+
+
+def _residual_and_jacobians(
+    before: np.ndarray, after: np.ndarray, steps: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`_residual` (N, 6) and the Jacobians of :func:`dynamics_jacobians` for N steps."""
+    ends = before @ step_transform(steps)
+    residual = lie.log(lie.inverse(after) @ ends)
     inverse_jacobian = lie.se3_right_jacobian_inverse(residual)
     pose_block = inverse_jacobian @ lie.adjoint(lie.inverse(ends))
     step_block = inverse_jacobian @ lie.se3_right_jacobian(step_twist(steps)) @ _STEP_MAP
-    return pose_block, -pose_block, step_block
+    return residual, pose_block, -pose_block, step_block
 
 
 class Dynamics:
@@ -64,27 +77,36 @@ class Dynamics:
         self.layout = layout
 
     def value(self, iterate: Iterate) -> np.ndarray:
-        """(6 sum T,) residuals of the active ribbons."""
-        parts = [
-            dynamics_residual(iterate.poses[r], iterate.steps[r]).ravel()
-            for r in self.layout.ribbons()
-        ]
-        return np.concatenate(parts) if parts else np.zeros(0)
+        """(6 sum T,) residuals of the active ribbons, ribbon after ribbon."""
+        before, after, steps, _, _, _ = self._stacked(iterate)
+        return _residual(before, after, steps).ravel()
 
     def convexify(self, iterate: Iterate) -> Linearization:
-        """The residuals' linearisation in the local pose increments and the steps."""
-        parts, constants, row = [], [], 0
-        for r in self.layout.ribbons():
-            poses, steps = iterate.poses[r], iterate.steps[r]
-            count = len(steps)
-            prev, nxt, du = dynamics_jacobians(poses, steps)
-            frames = local_frames(poses[:, :3, 3])
-            first = row + 6 * np.arange(count)
-            pose_base, step_base = self.layout.pose_base[r], self.layout.step_base[r]
-            parts.append(sparse_entries(first, pose_base[:-1], prev @ frames[:-1]))
-            parts.append(sparse_entries(first, pose_base[1:], nxt @ frames[1:]))
-            parts.append(sparse_entries(first, step_base, du))
-            constants.append(dynamics_residual(poses, steps).ravel())
-            row += 6 * count
-        constant = np.concatenate(constants) if constants else np.zeros(0)
-        return linearization_of(parts, constant, None, None, True)
+        """The residuals' linearisation in the local pose increments and the steps (all
+        active ribbons' steps in one batch)."""
+        before, after, steps, prev_base, next_base, step_base = self._stacked(iterate)
+        residual, prev, nxt, du = _residual_and_jacobians(before, after, steps)
+        first = 6 * np.arange(len(steps))
+        parts = [
+            sparse_entries(first, prev_base, prev @ local_frames(before[:, :3, 3])),
+            sparse_entries(first, next_base, nxt @ local_frames(after[:, :3, 3])),
+            sparse_entries(first, step_base, du),
+        ]
+        return linearization_of(parts, residual.ravel(), None, None, True)
+
+    def _stacked(self, iterate: Iterate) -> tuple[np.ndarray, ...]:
+        """The active ribbons' steps in one batch of N: poses before and after each step
+        (N, 4, 4), the steps (N, 3), and the first columns (N,) of the increments of the
+        poses before and after it and of the step (-1: fixed)."""
+        ribbons, layout = self.layout.ribbons(), self.layout
+        if not ribbons:
+            empty = np.zeros(0, dtype=np.int64)
+            return np.zeros((0, 4, 4)), np.zeros((0, 4, 4)), np.zeros((0, 3)), empty, empty, empty
+        return (
+            np.concatenate([iterate.poses[r][:-1] for r in ribbons]),
+            np.concatenate([iterate.poses[r][1:] for r in ribbons]),
+            np.concatenate([iterate.steps[r] for r in ribbons]),
+            np.concatenate([layout.pose_base[r][:-1] for r in ribbons]),
+            np.concatenate([layout.pose_base[r][1:] for r in ribbons]),
+            np.concatenate([layout.step_base[r] for r in ribbons]),
+        )
