@@ -30,6 +30,7 @@ from ribbonplan.planning.sqp.discretize import (
 from ribbonplan.planning.sqp.inputs import starting_form
 from ribbonplan.planning.sqp.model import CostAndConstraints, convexify, solve_qp
 from ribbonplan.planning.sqp.qp import ClarabelQP, qp_solver
+from ribbonplan.planning.terms import collision_world
 from ribbonplan.planning.terms.collision import CollisionTerm
 from ribbonplan.planning.terms.collision_world import CollisionWorld, hull_error_bound
 from ribbonplan.planning.terms.dynamics import Dynamics, dynamics_jacobians, dynamics_residual
@@ -266,6 +267,38 @@ def test_signed_distance_gradient_piece_vs_dwell_box(rng):
     (where the plane model of a flat contact is deliberately the worse of the vertices)."""
     problem = problem_of([ribbon("a", 0.0), ribbon("b", -4.5, tilt=0.05)])
     _check_collision(problem, "dwell", rng)
+
+
+def test_clearances_measured_before_skip_only_what_they_decide(rng, monkeypatch):
+    """A world that measured an iterate measures fewer wall clearances at a nearby one, with
+    the same contacts and the same implant rows as a world that measures everything."""
+    problem = problem_of([ribbon("a", -27.0), ribbon("b", 0.0)])
+    layout = Layout([8, 8], [True, True])
+    first = jittered(problem, 8, rng)
+    moved = retract(first, layout, 1e-3 * rng.normal(size=layout.size))
+    again = Iterate(moved.poses, moved.steps)  # the same point, nothing cached
+    measured = {"pieces": [], "corners": []}
+
+    def counted(name, function):
+        def call(items, *args):
+            measured[name].append(len(items))
+            return function(items, *args)
+
+        return call
+
+    for name, attribute in (("pieces", "boundary_clearance"), ("corners", "_point_clearance")):
+        function = getattr(collision_world, attribute)
+        monkeypatch.setattr(collision_world, attribute, counted(name, function))
+    seen, fresh = (CollisionTerm("implant", layout, world_of(problem), 1.0) for _ in range(2))
+    seen.convexify(first)
+    rows = seen.convexify(moved), fresh.convexify(again)
+    assert measured["pieces"][1] < measured["pieces"][0] == measured["pieces"][2] == 16
+    assert measured["corners"][1] < measured["corners"][0] == measured["corners"][2]
+    found = seen.world.contacts(moved, "implant"), fresh.world.contacts(again, "implant")
+    for name in found[0].__dataclass_fields__:
+        np.testing.assert_array_equal(getattr(found[0], name), getattr(found[1], name))
+    for name in ("rows", "cols", "values", "constant", "group"):
+        np.testing.assert_array_equal(getattr(rows[0], name), getattr(rows[1], name))
 
 
 # --------------------------------------------------------------------------- discretise

@@ -250,7 +250,7 @@ class CollisionTerm:
         """Rows ``need - c_v - n_v.dv`` with each piece vertex's own distance ``c_v`` to the
         implant wall and its own normal ``n_v``: a wide ribbon lying in a curved implant
         touches the wall at several places whose normals differ."""
-        distance, normal = self.world.corner_clearance(iterate)
+        distance, normal = self.world.corner_clearance(iterate, self.window)
         corner_first = np.concatenate([[0], np.cumsum([4 * len(q) for q in iterate.poses])[:-1]])
         index = corner_first[found.ribbon][:, None] + 4 * found.piece[:, None] + np.arange(8)
         near = distance[index] <= (found.distance + self.window)[:, None]

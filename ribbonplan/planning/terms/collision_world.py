@@ -122,6 +122,47 @@ class RibbonPieces:
     index: np.ndarray  # (P,) piece index within its ribbon
 
 
+#: Margin (mm) of :class:`_Memory`'s bounds, far above coal's distance errors (about 1e-9).
+_BOUND_SLACK = 1e-3
+
+
+class _Memory:
+    """Clearances measured at earlier iterates, to skip measurements they already decide.
+
+    The signed distance of a point to a surface changes by at most how far the point moves,
+    and the clearance of a convex hull inside a closed surface by at most how far the farthest
+    of its vertices moves (every point of the moved hull lies that close to the old hull). So
+    a clearance ``c`` measured before bounds the one now from below by ``c - moved``; where
+    that bound exceeds what the caller asks of a measurement, the caller skips it, and the
+    outcome is the same as if it had measured. The bounds hold whatever was measured where,
+    so a query of another shape simply starts afresh.
+
+    Attributes:
+        points: (N, K, 3) where each item (a hull's K vertices, or a point: K = 1) was last
+            measured (mm).
+        clearance: (N,) what was measured there (mm); ``nan``: no bound.
+    """
+
+    def __init__(self) -> None:
+        self.points = np.zeros((0, 1, 3))
+        self.clearance = np.zeros(0)
+
+    def lower_bound(self, points: np.ndarray) -> np.ndarray:
+        """(N,) lower bounds (mm) on the clearances of items at ``points`` (N, K, 3), minus
+        ``_BOUND_SLACK``; -inf where none is known."""
+        if self.points.shape != points.shape:
+            self.points, self.clearance = points.copy(), np.full(len(points), np.nan)
+        moved = np.linalg.norm(points - self.points, axis=2).max(axis=1, initial=0.0)
+        bound = self.clearance - moved - _BOUND_SLACK
+        return np.where(np.isnan(bound), -np.inf, bound)
+
+    def remember(self, points: np.ndarray, clearance: np.ndarray, where: np.ndarray) -> None:
+        """Record the clearances (N,) (mm; ``nan``: no bound) of the items ``where`` (k,),
+        measured at ``points`` (N, K, 3) (the shape of the last :meth:`lower_bound`)."""
+        self.points[where] = points[where]
+        self.clearance[where] = clearance[where]
+
+
 class CollisionWorld:
     """The geometry the collision constraints measure against, and the contact search.
 
@@ -152,6 +193,7 @@ class CollisionWorld:
         self.obstacles = tuple(solid for shape in problem.obstacles for solid in shape.solids)
         self.obstacle_vertices = tuple(_box_corners(solid) for solid in self.obstacles)
         self.dwell = ConvexPieces(np.stack([dwell_vertices(spec) for spec in self.specs]))
+        self._wall_memory, self._corner_memory = _Memory(), _Memory()
 
     def other_vertices(self, kind: str, iterate: Iterate, found: Contacts) -> np.ndarray | None:
         """(M, V, 3) vertices of the other object of each contact, where it is a polytope
@@ -202,16 +244,18 @@ class CollisionWorld:
             iterate.cache[key] = found.take(found.distance < found.need + self.cutoff)
         return iterate.cache[key]  # type: ignore[return-value]
 
-    def corner_clearance(self, iterate: Iterate) -> tuple[np.ndarray, np.ndarray]:
-        """Signed distance (mm, > 0 inside) of every cross-section corner of every ribbon to
-        the extended implant's boundary, and its unit normal (increasing the distance).
+    def corner_clearance(self, iterate: Iterate, window: float) -> tuple[np.ndarray, np.ndarray]:
+        """Signed distance (mm, > 0 inside) of the cross-section corners of every ribbon to
+        the extended implant's boundary, and their unit normals (increasing the distance).
 
         Returns ``(distance (C,), normal (C, 3))`` for the corners of all ribbons' poses,
-        ribbon after ribbon, 4 per pose (cached on the iterate). Only corners of pieces in
-        an implant contact are measured; the others get +inf and a zero normal.
+        ribbon after ribbon, 4 per pose (cached on the iterate). Only corners that may lie
+        within ``window`` (mm) of the clearance of a piece they belong to in an implant
+        contact are measured (see :class:`_Memory`); the others get +inf and a zero normal.
         """
-        if "corners" in iterate.cache:
-            return iterate.cache["corners"]  # type: ignore[return-value]
+        key = f"corners:{window}"
+        if key in iterate.cache:
+            return iterate.cache[key]  # type: ignore[return-value]
         corners = np.concatenate([
             cross_section_corners(poses, spec.width, spec.thickness).reshape(-1, 3)
             for poses, spec in zip(iterate.poses, self.specs, strict=True)
@@ -219,11 +263,15 @@ class CollisionWorld:
         first = np.concatenate([[0], np.cumsum([4 * len(q) for q in iterate.poses])[:-1]])
         found = self.contacts(iterate, "implant")
         base = first[found.ribbon] + 4 * found.piece
-        wanted = np.unique((base[:, None] + np.arange(8)).ravel())
+        asked = np.full(len(corners), -np.inf)  # the largest distance a row would use
+        np.maximum.at(asked, base[:, None] + np.arange(8), (found.distance + window)[:, None])
+        bound = self._corner_memory.lower_bound(corners[:, None])
+        wanted = np.flatnonzero((asked > -np.inf) & ~(bound > asked + _BOUND_SLACK))
         distance, normal = np.full(len(corners), np.inf), np.zeros((len(corners), 3))
         distance[wanted], normal[wanted] = _point_clearance(corners[wanted], self.wall_mesh,
                                                             self.wall)  # fmt: skip
-        iterate.cache["corners"] = (distance, normal)
+        self._corner_memory.remember(corners[:, None], distance, wanted)
+        iterate.cache[key] = (distance, normal)
         return distance, normal
 
     def _fixed(
@@ -236,9 +284,18 @@ class CollisionWorld:
         return Contacts.of_batch(owner, p.index[where], none, other, batch, self.need(owner))
 
     def _implant(self, p: RibbonPieces) -> Contacts:
+        """Contacts with the wall; pieces that :class:`_Memory` shows to be inside and farther
+        than their need plus the cutoff are not measured (+inf: no contact)."""
         if len(p.owner) == 0:
             return Contacts.concatenate([])
-        return self._fixed(p, boundary_clearance(p.pieces, self.wall_mesh, self.wall))
+        vertices = p.pieces.vertices
+        far = self._wall_memory.lower_bound(vertices) > self.need(p.owner) + self.cutoff
+        todo = np.flatnonzero(~far)
+        batch = boundary_clearance(p.pieces.subset(todo), self.wall_mesh, self.wall)
+        batch = batch.scatter(todo, len(vertices))
+        inside = np.where(batch.distance > 0, batch.distance, np.nan)  # else no bound
+        self._wall_memory.remember(vertices, inside, todo)
+        return self._fixed(p, batch)
 
     def _obstacles(self, p: RibbonPieces) -> Contacts:
         parts = []
