@@ -41,7 +41,7 @@ from ribbonplan.planning.sqp.model import (
 from ribbonplan.planning.sqp.qp import QPSolver, qp_solver
 from ribbonplan.planning.sqp.results import IterationRecord
 from ribbonplan.planning.sqp.settings import SQPSettings
-from ribbonplan.planning.terms.variables import Iterate, restore, retract
+from ribbonplan.planning.terms.variables import Iterate, restore
 
 __all__ = ["Run", "run_penalty_loop", "snap_small_angles"]
 
@@ -208,13 +208,14 @@ def _ratio(run: Run, new: Merit, predicted: float) -> float:
 def _step(terms: CostAndConstraints, iterate: Iterate, d: np.ndarray) -> Iterate:
     """The iterate moved by d, then restored: steps clipped into their bounds, lengths
     adjusted to end on the entry plane, poses re-integrated (dynamics and entry plane then
-    hold exactly)."""
-    moved = retract(iterate, terms.layout, d)
-    steps = list(moved.steps)
-    for r in terms.layout.ribbons():
-        steps[r] = clip_and_land(moved.poses[r][0], steps[r], terms.entry, terms.limits,
-                                 terms.min_step)  # fmt: skip
-    return restore(Iterate(moved.poses, tuple(steps)), terms.layout)
+    hold exactly). Only the steps' part of d counts: the poses follow from the steps (what
+    :func:`~ribbonplan.planning.terms.variables.retract` would do to them is undone)."""
+    layout, steps = terms.layout, list(iterate.steps)
+    for r in layout.ribbons():
+        moved = steps[r] + d[layout.step_base[r][:, None] + np.arange(3)]
+        start = iterate.poses[r][0]
+        steps[r] = clip_and_land(start, moved, terms.entry, terms.limits, terms.min_step)
+    return restore(Iterate(iterate.poses, tuple(steps)), layout)
 
 
 def _record(run: Run, box, predicted, actual, ratio, accepted, qp_iterations) -> IterationRecord:
