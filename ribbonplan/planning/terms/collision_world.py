@@ -266,7 +266,7 @@ class CollisionWorld:
         asked = np.full(len(corners), -np.inf)  # the largest distance a row would use
         np.maximum.at(asked, base[:, None] + np.arange(8), (found.distance + window)[:, None])
         bound = self._corner_memory.lower_bound(corners[:, None])
-        wanted = np.flatnonzero((asked > -np.inf) & ~(bound > asked + _BOUND_SLACK))
+        wanted = np.flatnonzero((asked > -np.inf) & ~(bound > asked))
         distance, normal = np.full(len(corners), np.inf), np.zeros((len(corners), 3))
         distance[wanted], normal[wanted] = _point_clearance(corners[wanted], self.wall_mesh,
                                                             self.wall)  # fmt: skip
