@@ -18,8 +18,6 @@ from .tg43 import MM_PER_CM, R_MIN_CM, _geometry_zy, dose_rate_matrix
 
 SECONDS_PER_HOUR = 3600.0
 CGY_PER_GY = 100.0
-#: Most point-dwell pairs evaluated at once (bounds the engine's temporaries to about 0.3 GB).
-BLOCK_PAIRS = 2_000_000
 
 
 def gy_per_second(rate_matrix: np.ndarray, air_kerma_strength: float) -> np.ndarray:
@@ -76,12 +74,7 @@ class DwellKernel:
         points = np.asarray(points, dtype=float).reshape(-1, 3)
         chosen = slice(None) if dwells is None else dwells
         positions, directions = self.positions[chosen], self.directions[chosen]
-        block = max(1, BLOCK_PAIRS // max(len(positions), 1))
-        parts = [
-            dose_rate_matrix(self.source, points[i : i + block], positions, directions)
-            for i in range(0, len(points), block)
-        ]
-        rates = np.vstack(parts) if parts else np.zeros((0, len(positions)))
+        rates = dose_rate_matrix(self.source, points, positions, directions)
         return gy_per_second(rates, self.air_kerma)
 
     def dose(self, points: ArrayLike, times: ArrayLike) -> np.ndarray:

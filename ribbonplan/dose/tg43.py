@@ -25,6 +25,9 @@ from .data import Source
 #: Least distance from the active segment at which the dose rate is evaluated, in cm (0.1 mm).
 R_MIN_CM = 0.01
 MM_PER_CM = 10.0
+#: Point-dwell pairs evaluated at once by :func:`dose_rate_matrix`: few enough that the
+#: engine's temporaries (a few dozen arrays of this many floats) stay in the processor's cache.
+CHUNK_PAIRS = 16384
 
 
 def _geometry_zy(
@@ -36,9 +39,14 @@ def _geometry_zy(
     ``1 / (r^2 - L^2/4)`` on the axis beyond the tips; inf on the segment itself."""
     d = (z * z + y * y if r2 is None else r2) - length * length / 4.0
     ly = length * y
+    on_axis = ~(ly > 0)
     with np.errstate(divide="ignore", invalid="ignore"):
-        on_axis = np.where(d > 0, 1.0 / d, np.inf)
-        return np.where(ly > 0, np.arctan2(ly, d) / ly, on_axis)
+        factor = np.arctan2(ly, d, out=np.empty(np.shape(d)))
+        factor /= ly
+        if np.any(on_axis):  # rare: the axis itself, or a point source
+            d = d[on_axis]
+            factor[on_axis] = np.where(d > 0, 1.0 / d, np.inf)
+    return factor
 
 
 def geometry_factor(r_cm: ArrayLike, theta_deg: ArrayLike, length_cm: float) -> np.ndarray:
@@ -63,30 +71,52 @@ def radial_dose(source: Source, r_cm: ArrayLike) -> np.ndarray:
     return np.interp(np.asarray(r_cm, dtype=float), source.radial_r_cm, source.radial_g)
 
 
+def _buckets(values: np.ndarray, start: float, step: float) -> np.ndarray:
+    """The bucket of width ``step`` from ``start`` holding each of ``values`` (>= start)."""
+    return ((values - start) * (1.0 / step)).astype(np.intp)
+
+
 @functools.cache
-def _bucket_table(key: bytes) -> tuple[np.ndarray, float]:
+def _bucket_table(key: bytes) -> tuple[np.ndarray, float, bool]:
     """For the ascending axis whose float64 bytes are ``key``: the bracket index of the start
-    of every bucket of width ``step`` (half the axis's least spacing, so that a bucket holds
-    at most one node) and ``step``."""
+    of every bucket of width ``step``, ``step``, and whether the table alone gives the index.
+
+    It does when every node starts a bucket of width the axis's least spacing (the nodes lie
+    on a lattice, as the shipped tables' do): checked at every node and just below it, which
+    suffices as both the buckets and the index only grow with the value. Otherwise ``step``
+    is half the least spacing (a bucket holds at most one node) and :func:`_bracket` corrects
+    the table's index by a comparison each way."""
     axis = np.frombuffer(key)
-    step = float(np.min(np.diff(axis))) / 2.0
-    starts = axis[0] + step * np.arange(int(np.ceil((axis[-1] - axis[0]) / step)) + 1)
-    table = np.clip(np.searchsorted(axis, starts, side="right") - 1, 0, len(axis) - 2)
-    return table.astype(np.intp), step
+    last = len(axis) - 2
+    for step, alone in (
+        (float(np.min(np.diff(axis))), True),
+        (float(np.min(np.diff(axis))) / 2.0, False),
+    ):
+        starts = axis[0] + step * np.arange(int(np.ceil((axis[-1] - axis[0]) / step)) + 1)
+        table = np.clip(np.searchsorted(axis, starts, side="right") - 1, 0, last).astype(np.intp)
+        probes = np.concatenate([axis, np.nextafter(axis[1:], -np.inf)])
+        buckets = _buckets(probes, axis[0], step)
+        wanted = np.clip(np.searchsorted(axis, probes, side="right") - 1, 0, last)
+        if not alone or (buckets.max() < len(table) and np.array_equal(table[buckets], wanted)):
+            break
+    return table, step, alone
 
 
 def _bracket(axis: np.ndarray, values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(index i, weight t) with ``values ~ (1 - t) axis[i] + t axis[i + 1]``, values clipped
     to the axis; t is exactly 0 or 1 at the nodes. The index is that of a binary search
-    (``searchsorted``), found in a table of buckets and corrected by one comparison each way."""
+    (``searchsorted``), found in a table of buckets (:func:`_bucket_table`)."""
     values = np.clip(values, axis[0], axis[-1])
-    table, step = _bucket_table(np.ascontiguousarray(axis, dtype=float).tobytes())
-    bucket = ((values - axis[0]) * (1.0 / step)).astype(np.intp)
-    index = table[np.minimum(bucket, len(table) - 1)]
-    index += (values >= axis[index + 1]) & (index < len(axis) - 2)
-    index -= (values < axis[index]) & (index > 0)
-    low = axis[index]
-    return index, (values - low) / (axis[index + 1] - low)
+    table, step, alone = _bucket_table(np.ascontiguousarray(axis, dtype=float).tobytes())
+    bucket = _buckets(values, axis[0], step)
+    if alone:
+        index = table.take(bucket)
+    else:
+        index = table.take(np.minimum(bucket, len(table) - 1))
+        index += (values >= axis.take(index + 1)) & (index < len(axis) - 2)
+        index -= (values < axis.take(index)) & (index > 0)
+    low = axis.take(index)
+    return index, (values - low) / (axis.take(index + 1) - low)
 
 
 def anisotropy(source: Source, r_cm: ArrayLike, theta_deg: ArrayLike) -> np.ndarray:
@@ -122,6 +152,12 @@ def _clamp_to_capsule(z: np.ndarray, y: np.ndarray, length: float) -> tuple[np.n
     return foot + dz, y
 
 
+@functools.cache
+def _reference(length: float) -> float:
+    """G_L(1 cm, 90 deg) in cm^-2 of a segment of ``length`` cm."""
+    return float(_geometry_zy(np.zeros(1), np.ones(1), length)[0])
+
+
 def _dose_rate_zy(
     source: Source, z: np.ndarray, y: np.ndarray, r2: np.ndarray | None = None
 ) -> np.ndarray:
@@ -138,9 +174,8 @@ def _dose_rate_zy(
     r = np.sqrt(r2)
     theta = np.arctan2(y, z)
     theta *= 180.0 / np.pi
-    reference = _geometry_zy(np.zeros(1), np.ones(1), length)[0]
     rate = _geometry_zy(z, y, length, r2)
-    rate *= source.dose_rate_constant / reference
+    rate *= source.dose_rate_constant / _reference(length)
     rate *= radial_dose(source, r)
     rate *= anisotropy(source, r, theta)
     return rate
@@ -189,6 +224,17 @@ def dose_rate_matrix(
     # (about 1e-13 cm^2 from the direct differences), y from both.
     centre = q.mean(axis=0) if len(q) else np.zeros(3)
     p, q = (p - centre) / MM_PER_CM, (q - centre) / MM_PER_CM
+    rates = np.empty((len(p), len(q)))
+    step = max(1, CHUNK_PAIRS // max(len(q), 1))
+    for start in range(0, len(p), step):
+        chunk = slice(start, start + step)
+        rates[chunk] = _frame_rates(source, p[chunk], q, u)
+    return rates
+
+
+def _frame_rates(source: Source, p: np.ndarray, q: np.ndarray, u: np.ndarray) -> np.ndarray:
+    """(n, M) dose rates (cGy h^-1 U^-1) at points ``p`` (n, 3) of dwells at ``q`` (M, 3)
+    with unit axes ``u`` (M, 3), in cm about a common centre."""
     z = p @ u.T
     z -= np.einsum("mk,mk->m", q, u)
     r2 = p @ q.T
@@ -197,7 +243,7 @@ def dose_rate_matrix(
     r2 += np.einsum("mk,mk->m", q, q)[None, :]
     np.maximum(r2, 0.0, out=r2)
     y = np.sqrt(np.maximum(r2 - z * z, 0.0))
-    return _dose_rate_zy(source, z, y, np.maximum(r2, z * z))
+    return _dose_rate_zy(source, z, y, np.maximum(r2, z * z, out=r2))
 
 
 def _array(values: ArrayLike, name: str) -> np.ndarray:
