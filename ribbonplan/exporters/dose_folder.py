@@ -2,7 +2,7 @@
 
 - ``dwells.json``: the dwell plan (``ribbonplan/dwell-1``);
 - ``dose.json``: the clinic's report (:meth:`ribbonplan.evaluation.dose.DoseResult.to_dict`);
-- ``dvh.png``: the cumulative DVH of each tumour and organ at risk (matplotlib);
+- ``dvh.png``: the cumulative DVH of each tumour and organ at risk (matplotlib, Agg);
 - ``view.html``: the viewer with the isodose surfaces at 100 % and 150 % of P;
 - ``dose.nrrd`` (when asked): the dose on the coverage grid over the implant's box.
 
@@ -30,6 +30,10 @@ Sample = tuple[str, np.ndarray]
 
 #: Every entry the dose folder may hold.
 OUTPUT_NAMES = ("dwells.json", "dose.json", "dvh.png", "view.html", "dose.nrrd")
+
+#: The DVH's axes in its figure (fractions of its width and height): where matplotlib's
+#: ``tight_layout`` puts them for the DVH's labels at its size, fixed so that it is drawn once.
+DVH_MARGINS = {"left": 0.103, "right": 0.979, "bottom": 0.13, "top": 0.92}
 
 
 def write_dose_folder(
@@ -73,16 +77,18 @@ def write_dvh(
 ) -> None:
     """The cumulative DVH (volume receiving at least a dose, %, against the dose, Gy) of
     every tumour (solid), all tumours together (black) and every organ at risk (dashed), as
-    a PNG at ``path`` (matplotlib, Agg backend)."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    a PNG at ``path`` (matplotlib's Agg canvas, no pyplot; drawn once, in the margins
+    :data:`DVH_MARGINS`)."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
 
     every = np.concatenate([dose for _, dose in tumours]) if tumours else np.zeros(0)
     top = max(3.0 * prescription, float(np.max(every, initial=0.0)))
     bins = np.linspace(0.0, top, 400)
-    figure, axes = plt.subplots(figsize=(7, 4.5), dpi=120)
+    figure = Figure(figsize=(7, 4.5), dpi=120)
+    FigureCanvasAgg(figure)
+    figure.subplots_adjust(**DVH_MARGINS)
+    axes = figure.subplots()
     for name, dose in tumours:
         axes.plot(bins, 100 * cumulative_dvh(dose, bins), label=name)
     axes.plot(bins, 100 * cumulative_dvh(every, bins), "k", lw=2, label="all tumours")
@@ -98,9 +104,7 @@ def write_dvh(
     axes.grid(alpha=0.3)
     axes.legend(fontsize="small")
     axes.set_title(title)
-    figure.tight_layout()
     figure.savefig(path, format="png")
-    plt.close(figure)
 
 
 def report_tables(document: dict[str, Any]) -> list[Any]:
