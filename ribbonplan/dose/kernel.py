@@ -14,7 +14,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from .data import Source
-from .tg43 import MM_PER_CM, R_MIN_CM, _geometry_zy, dose_rate_matrix
+from .tg43 import MM_PER_CM, R_MIN_CM, _reference, dose_rate_matrix
 
 SECONDS_PER_HOUR = 3600.0
 CGY_PER_GY = 100.0
@@ -35,16 +35,26 @@ def rate_bound(source: Source, distance_mm: ArrayLike) -> np.ndarray:
     r = np.asarray(distance_mm, dtype=float) / MM_PER_CM
     half = source.active_length_cm / 2.0
     tail = np.maximum.accumulate(source.radial_g[::-1])[::-1]  # largest g_L at radius i on
-    beyond = np.searchsorted(source.radial_r_cm, r, side="right")
+    beyond = np.searchsorted(source.radial_r_cm, r, side="right")  # at most len(tail)
     g_max = np.maximum(
-        np.interp(r, source.radial_r_cm, source.radial_g),
-        np.append(tail, 0.0)[np.minimum(beyond, len(tail))],
+        np.interp(r, source.radial_r_cm, source.radial_g), np.append(tail, 0.0).take(beyond)
     )
-    reference = _geometry_zy(np.zeros(1), np.ones(1), source.active_length_cm)[0]
-    scale = source.dose_rate_constant * float(source.anisotropy.max()) / reference
+    scale = source.dose_rate_constant * float(source.anisotropy.max())
+    scale /= _reference(source.active_length_cm)
     with np.errstate(divide="ignore"):
         bound = scale * g_max / (r * r - half * half)
     return np.where(r > half + R_MIN_CM, bound, np.inf)
+
+
+def distances(points: np.ndarray, positions: np.ndarray) -> np.ndarray:
+    """(N, M) distances (mm) from ``points`` (N, 3) to ``positions`` (M, 3) (mm), as
+    ``np.linalg.norm`` of the differences gives them, one axis at a time."""
+    total = np.zeros((len(points), len(positions)))
+    for axis in range(3):
+        step = points[:, axis, None] - positions[None, :, axis]
+        step *= step
+        total += step
+    return np.sqrt(total, out=total)
 
 
 @dataclass(frozen=True, eq=False)
@@ -96,6 +106,6 @@ class DwellKernel:
         loaded = np.flatnonzero(times > 0)
         if len(loaded) == 0:
             return np.zeros(len(centres))
-        gap = np.linalg.norm(centres[:, None, :] - self.positions[loaded][None], axis=2)
+        gap = distances(centres, self.positions[loaded])
         per_u = rate_bound(self.source, np.maximum(gap - radius, 0.0))
         return gy_per_second(per_u, self.air_kerma) @ times[loaded]

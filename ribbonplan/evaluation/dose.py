@@ -46,7 +46,7 @@ from ribbonplan.errors import InputError
 from ribbonplan.plans import Plan
 from ribbonplan.problem import Problem
 
-from .dose_report import dose_report
+from .dose_report import StructureDoses, dose_report, structure_doses
 from .robustness import robustness
 from .structures import FALLOFF_GRID, ORGAN_LP_GRID, Structures, structures
 
@@ -251,7 +251,7 @@ class DoseResult:
         dwells: the dwell plan with the optimized times, exactly as ``dwells.json`` holds it.
         optimized: the solver's result (its last solve).
         structures: the points of every structure.
-        tumour_dose: (N,) dose (Gy) of ``dwells`` at ``structures.tumour_points``.
+        doses: the dose (Gy) of ``dwells`` at the structures' points (the report's).
         report: the clinic's report (:func:`ribbonplan.evaluation.dose_report.dose_report`).
         seconds: wall time of the optimization (s).
         options: the options it was planned with.
@@ -261,11 +261,16 @@ class DoseResult:
     dwells: DwellPlan
     optimized: Optimized
     structures: Structures
-    tumour_dose: np.ndarray
+    doses: StructureDoses
     report: dict[str, Any]
     seconds: float
     options: DoseOptions
     channels: tuple[Channel, ...]
+
+    @property
+    def tumour_dose(self) -> np.ndarray:
+        """(N,) dose (Gy) of ``dwells`` at ``structures.tumour_points``."""
+        return self.doses.tumour
 
     @property
     def statistics(self) -> dict[str, Any]:
@@ -315,8 +320,9 @@ class DoseResult:
             (name, self.tumour_dose[found.tumour_labels == k])
             for k, name in enumerate(found.tumour_names)
         ]
-        kernel, times = self.dwells.kernel(), self.dwells.times
-        organs = [(o.organ.name, kernel.dose(o.points, times)) for o in found.organs]
+        organs = [
+            (o.organ.name, dose) for o, dose in zip(found.organs, self.doses.organs, strict=True)
+        ]
         return tumours, organs
 
     @property
@@ -355,15 +361,12 @@ def plan_dose(problem: Problem, plan: Plan, options: DoseOptions | None = None) 
     found = structures(problem)
     kernel = DwellKernel(source, skeleton.positions, skeleton.directions, air_kerma)
     started = time.perf_counter()
-    optimized, written = _optimize(problem, found, kernel, skeleton, options)
+    optimized, written, doses = _optimize(problem, found, kernel, skeleton, options)
     seconds = time.perf_counter() - started
-    report = dose_report(problem, found, written, channels)
+    report = dose_report(problem, found, written, channels, doses)
     if options.robustness:
         report["robustness"] = robustness(found, written, channels)
-    tumour_dose = written.kernel().dose(found.tumour_points, written.times)
-    return DoseResult(
-        written, optimized, found, tumour_dose, report, seconds, options, tuple(channels)
-    )
+    return DoseResult(written, optimized, found, doses, report, seconds, options, tuple(channels))
 
 
 def _optimize(
@@ -372,9 +375,10 @@ def _optimize(
     kernel: DwellKernel,
     skeleton: DwellPlan,
     options: DoseOptions,
-) -> tuple[Optimized, DwellPlan]:
-    """The LP's times as the dwell file holds them; an organ whose D2cc on the report's cells
-    passes its limit has its LP limit tightened and the LP solved again."""
+) -> tuple[Optimized, DwellPlan, StructureDoses]:
+    """The LP's times as the dwell file holds them, and their dose at the structures' points;
+    an organ whose D2cc on the report's cells passes its limit has its LP limit tightened and
+    the LP solved again."""
     penalties, caps = lp_terms(found, options.prescription, options.weights, options.soft_organs)
     pairs = neighbour_pairs(skeleton.dwells)
     for _ in range(TIGHTENING_ROUNDS + 1):
@@ -389,11 +393,12 @@ def _optimize(
         )
         _check_minimum(optimized, options.min_dwell_time)
         written = as_written(skeleton.with_times(optimized.times))
-        excess = _excess(found, written, caps)
+        doses = structure_doses(found, written)
+        excess = _excess(found, doses, caps)
         if not excess:
             break
         caps = [replace(c, limit=c.limit * excess.get(c.name, 1.0)) for c in caps]
-    return optimized, written
+    return optimized, written, doses
 
 
 def _check_minimum(optimized: Optimized, min_dwell_time: float) -> None:
@@ -408,18 +413,18 @@ def _check_minimum(optimized: Optimized, min_dwell_time: float) -> None:
         )
 
 
-def _excess(found: Structures, written: DwellPlan, caps: Sequence[Cap]) -> dict[str, float]:
-    """Per hard-limited organ whose D2cc on the report's cells is above its limit, the factor
-    (< 1) to scale its LP limit by."""
+def _excess(found: Structures, doses: StructureDoses, caps: Sequence[Cap]) -> dict[str, float]:
+    """Per hard-limited organ whose D2cc on the report's cells (of the dose ``doses``) is
+    above its limit, the factor (< 1) to scale its LP limit by."""
     from ribbonplan.dose.statistics import d2cc
 
     limits = {cap.name: cap.limit for cap in caps}
     factors = {}
-    for organ in found.organs:
+    for organ, dose in zip(found.organs, doses.organs, strict=True):
         name, limit = organ.organ.name, organ.organ.d2cc
         if name not in limits or limit is None:
             continue
-        value = d2cc(written.kernel().dose(organ.points, written.times), organ.spacing)
+        value = d2cc(dose, organ.spacing)
         if math.isfinite(value) and value > limit:
             factors[name] = limit / value * (1 - 1e-3)
     return factors

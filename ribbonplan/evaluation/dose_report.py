@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -52,15 +53,45 @@ TISSUE_LEVELS = (1.0, 1.5)
 MUCOSA_LEVELS = (1.5, 2.0)
 
 
+@dataclass(frozen=True, eq=False)
+class StructureDoses:
+    """The dose of a dwell plan at the points of the structures it is reported on.
+
+    Attributes:
+        tumour: (N,) dose (Gy) at the tumour points.
+        organs: per organ at risk, (n,) dose (Gy) at its report points (``points``).
+        mucosa: (K,) dose (Gy) at the mucosa's points.
+    """
+
+    tumour: np.ndarray
+    organs: tuple[np.ndarray, ...]
+    mucosa: np.ndarray
+
+
+def structure_doses(found: Structures, dwells: DwellPlan) -> StructureDoses:
+    """The dose of ``dwells`` at every structure's points of ``found``, each evaluated once."""
+    kernel, times = dwells.kernel(), dwells.times
+    return StructureDoses(
+        tumour=kernel.dose(found.tumour_points, times),
+        organs=tuple(kernel.dose(organ.points, times) for organ in found.organs),
+        mucosa=kernel.dose(found.mucosa, times),
+    )
+
+
 def dose_report(
-    problem: Problem, found: Structures, dwells: DwellPlan, channels: Sequence[Channel]
+    problem: Problem,
+    found: Structures,
+    dwells: DwellPlan,
+    channels: Sequence[Channel],
+    doses: StructureDoses | None = None,
 ) -> dict[str, Any]:
-    """The report of the module docstring for the dwell plan ``dwells`` of ``problem``."""
+    """The report of the module docstring for the dwell plan ``dwells`` of ``problem``
+    (``doses``: its :func:`structure_doses`, when the caller has them)."""
+    doses = structure_doses(found, dwells) if doses is None else doses
     kernel, times = dwells.kernel(), dwells.times
     p = dwells.prescription
-    tumour = kernel.dose(found.tumour_points, times)
     statistics = dose_statistics(
-        tumour, p, found.tumour_labels, found.tumour_names, found.spacing**3
+        doses.tumour, p, found.tumour_labels, found.tumour_names, found.spacing**3
     )
     normal = normal_tissue(problem, kernel, times, p)
     overall = statistics["all"]
@@ -71,18 +102,21 @@ def dose_report(
             "COIN": conformity(covered, overall["volume_cc"], covered + normal["V100_cc"]),
             "DHI": homogeneity(overall["V100"], overall["V150"]) if overall["points"] else None,
         },
-        "organs": [organ_report(organ, kernel, times) for organ in found.organs],
+        "organs": [
+            organ_report(organ, dose)
+            for organ, dose in zip(found.organs, doses.organs, strict=True)
+        ],
         "normal_tissue": normal,
-        "mucosa": mucosa_report(found, kernel.dose(found.mucosa, times), p),
+        "mucosa": mucosa_report(found, doses.mucosa, p),
         "TRAK": dwells.air_kerma_strength * dwells.total_time / SECONDS_PER_HOUR,
         "loading": loading(dwells, channels),
     }
 
 
-def organ_report(organ: OrganPoints, kernel: DwellKernel, times: np.ndarray) -> dict[str, Any]:
+def organ_report(organ: OrganPoints, dose: np.ndarray) -> dict[str, Any]:
     """One organ's volume, D0.1cc, D1cc, D2cc, Dmax and mean (Gy, None below the volume),
-    its D2cc limit and whether D2cc is within it (None without a limit or a D2cc)."""
-    dose = kernel.dose(organ.points, times)
+    its D2cc limit and whether D2cc is within it (None without a limit or a D2cc), from
+    ``dose`` (n,), the dose (Gy) at its points."""
     cell = organ.spacing**3
     found: dict[str, Any] = {
         "name": organ.organ.name,
