@@ -124,6 +124,29 @@ def test_interpolation_rules(source):
     assert np.array_equal(anisotropy(source, 50.0, ts), table[-1])
 
 
+@pytest.mark.parametrize(
+    "axis",
+    [
+        np.array([0.0, 0.25, 0.5, 1.0, 2.0, 7.5, 10.0]),  # a lattice: the table alone
+        np.array([0.0, 0.2, 0.25, 0.6, 1.0, 3.0]),  # no exact lattice: the index corrected
+        np.array([-3.0, -1.0, 0.1, 0.3, 5.0]),
+    ],
+)
+def test_bracket_is_a_binary_search(axis):
+    from ribbonplan.dose.tg43 import _bracket
+
+    rng = np.random.default_rng(0)
+    spread = rng.uniform(axis[0] - 1, axis[-1] + 1, 10000)
+    values = np.concatenate([axis, np.nextafter(axis, -np.inf), np.nextafter(axis, np.inf), spread])
+    clipped = np.clip(values, axis[0], axis[-1])
+    index, weight = _bracket(axis, values)
+    expected = np.clip(np.searchsorted(axis, clipped, side="right") - 1, 0, len(axis) - 2)
+    assert np.array_equal(index, expected)
+    low, high = axis[index], axis[index + 1]
+    assert np.array_equal(weight, (clipped - low) / (high - low))
+    assert np.all((weight >= 0) & (weight <= 1))
+
+
 def test_geometry_factor_limits():
     length = 0.5
     # far away it is the inverse square law

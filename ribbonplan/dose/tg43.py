@@ -78,43 +78,46 @@ def _buckets(values: np.ndarray, start: float, step: float) -> np.ndarray:
     return ((values - start) * (1.0 / step)).astype(np.intp)
 
 
+def _bracket_index(axis: np.ndarray, values: np.ndarray) -> np.ndarray:
+    """The index i of a binary search, ``searchsorted(axis, values, "right") - 1``, clipped
+    to ``[0, len(axis) - 2]``."""
+    return np.clip(np.searchsorted(axis, values, side="right") - 1, 0, len(axis) - 2)
+
+
+def _table(axis: np.ndarray, step: float) -> np.ndarray:
+    """The bracket index of the start of every bucket of width ``step`` over ``axis``."""
+    count = int(np.ceil((axis[-1] - axis[0]) / step)) + 1
+    return _bracket_index(axis, axis[0] + step * np.arange(count)).astype(np.intp)
+
+
 @functools.cache
 def _bucket_table(key: bytes) -> tuple[np.ndarray, float, bool]:
     """For the ascending axis whose float64 bytes are ``key``: the bracket index of the start
     of every bucket of width ``step``, ``step``, and whether the table alone gives the index.
 
-    It does when every node starts a bucket of width the axis's least spacing (the nodes lie
-    on a lattice, as the shipped tables' do): checked at every node and just below it, which
-    suffices as both the buckets and the index only grow with the value. Otherwise ``step``
-    is half the least spacing (a bucket holds at most one node) and :func:`_bracket` corrects
-    the table's index by a comparison each way."""
+    It does with buckets as wide as the axis's least spacing when every node starts one (the
+    nodes lie on a lattice, as the shipped tables' do): checked at every node and just below
+    it, which suffices as both the bucket and the index only grow with the value. Otherwise
+    ``step`` is half the least spacing (a bucket holds at most one node) and
+    :func:`_bracket` corrects the table's index by a comparison each way."""
     axis = np.frombuffer(key)
-    last = len(axis) - 2
-    for step, alone in (
-        (float(np.min(np.diff(axis))), True),
-        (float(np.min(np.diff(axis))) / 2.0, False),
-    ):
-        starts = axis[0] + step * np.arange(int(np.ceil((axis[-1] - axis[0]) / step)) + 1)
-        table = np.clip(np.searchsorted(axis, starts, side="right") - 1, 0, last).astype(np.intp)
-        probes = np.concatenate([axis, np.nextafter(axis[1:], -np.inf)])
-        buckets = _buckets(probes, axis[0], step)
-        wanted = np.clip(np.searchsorted(axis, probes, side="right") - 1, 0, last)
-        if not alone or (buckets.max() < len(table) and np.array_equal(table[buckets], wanted)):
-            break
-    return table, step, alone
+    step = float(np.min(np.diff(axis)))
+    table = _table(axis, step)
+    probes = np.concatenate([axis, np.nextafter(axis[1:], -np.inf)])
+    buckets = _buckets(probes, axis[0], step)
+    if buckets.max() < len(table) and np.array_equal(table[buckets], _bracket_index(axis, probes)):
+        return table, step, True
+    return _table(axis, step / 2.0), step / 2.0, False
 
 
 def _bracket(axis: np.ndarray, values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(index i, weight t) with ``values ~ (1 - t) axis[i] + t axis[i + 1]``, values clipped
     to the axis; t is exactly 0 or 1 at the nodes. The index is that of a binary search
-    (``searchsorted``), found in a table of buckets (:func:`_bucket_table`)."""
+    (:func:`_bracket_index`), found in a table of buckets (:func:`_bucket_table`)."""
     values = np.clip(values, axis[0], axis[-1])
     table, step, alone = _bucket_table(np.ascontiguousarray(axis, dtype=float).tobytes())
-    bucket = _buckets(values, axis[0], step)
-    if alone:
-        index = table.take(bucket)
-    else:
-        index = table.take(np.minimum(bucket, len(table) - 1))
+    index = table.take(_buckets(values, axis[0], step), mode="clip")
+    if not alone:
         index += (values >= axis.take(index + 1)) & (index < len(axis) - 2)
         index -= (values < axis.take(index)) & (index > 0)
     low = axis.take(index)
