@@ -12,7 +12,6 @@ organ points (:mod:`ribbonplan.evaluation.dose`) and the synthetic CT of
 from __future__ import annotations
 
 from dataclasses import dataclass
-from fractions import Fraction
 
 import numpy as np
 import trimesh
@@ -237,8 +236,8 @@ def _edge_side(
     value = left - right
     side = np.sign(value)
     unsure = np.flatnonzero(np.abs(value) <= _ORIENT_ERROR * (np.abs(left) + np.abs(right)))
-    for n in unsure:
-        side[n] = _exact_orientation(xy[first[n]], xy[second[n]], at[n])
+    if len(unsure):
+        side[unsure] = _exact_orientation(xy[first[unsure]], xy[second[unsure]], at[unsure])
     tie = side == 0
     side[tie] = np.where(
         direction[tie, 1] != 0, -np.sign(direction[tie, 1]), np.sign(direction[tie, 0])
@@ -246,11 +245,21 @@ def _edge_side(
     return value * flip, side * flip
 
 
-def _exact_orientation(origin: np.ndarray, end: np.ndarray, at: np.ndarray) -> float:
-    """Exact sign (+1, 0, -1) of ``cross(end - origin, at - origin)`` for float (2,) points."""
-    ox, oy, ex, ey, ax, ay = (Fraction(float(v)) for v in (*origin, *end, *at))
+def _exact_orientation(origin: np.ndarray, end: np.ndarray, at: np.ndarray) -> np.ndarray:
+    """(n,) exact signs (+1, 0, -1) of ``cross(end - origin, at - origin)`` for finite float
+    points (n, 2) (mm).
+
+    Each row's six coordinates are written exactly as integers times a common power of two
+    (``mantissa * 2**(exponent - least exponent)``, Python integers in an object array), so
+    the determinant is evaluated without rounding for the whole batch at once.
+    """
+    values = np.concatenate([origin, end, at], axis=1)
+    mantissa, exponent = np.frexp(values)
+    integer = (mantissa * 2.0**53).astype(np.int64).astype(object)
+    shift = (exponent - exponent.min(axis=1, keepdims=True)).astype(object)
+    ox, oy, ex, ey, ax, ay = (integer << shift).T
     value = (ex - ox) * (ay - oy) - (ey - oy) * (ax - ox)
-    return float((value > 0) - (value < 0))
+    return (value > 0).astype(float) - (value < 0).astype(float)
 
 
 def _parity_fill(column: np.ndarray, z: np.ndarray, box: _GridBox) -> np.ndarray:
