@@ -247,6 +247,62 @@ def _edge_side(
 
 def _exact_orientation(origin: np.ndarray, end: np.ndarray, at: np.ndarray) -> np.ndarray:
     """(n,) exact signs (+1, 0, -1) of ``cross(end - origin, at - origin)`` for finite float
+    points (n, 2) (mm): in float64 where no step of it rounds (:func:`_float_orientation`),
+    else in integer arithmetic (:func:`_integer_orientation`)."""
+    side, exact = _float_orientation(origin, end, at)
+    rest = ~exact
+    if rest.any():
+        side[rest] = _integer_orientation(origin[rest], end[rest], at[rest])
+    return side
+
+
+def _float_orientation(
+    origin: np.ndarray, end: np.ndarray, at: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Float64 ``cross(end - origin, at - origin)`` of points (n, 2) (mm): (n,) its sign, and
+    (n,) whether that sign is exact because its four differences and two products do not
+    round (their error terms, by Knuth's TwoSum and Dekker's TwoProduct, are zero). The
+    differences must be zero or within ``2**-480 .. 2**480`` in size, so that no error term
+    overflows or underflows; a final subtraction of exact products keeps its exact sign."""
+    minuend = np.concatenate([end, at], axis=1)
+    subtrahend = np.concatenate([origin, origin], axis=1)
+    delta = minuend - subtrahend
+    size = np.abs(delta)
+    fits = (delta == 0) | ((size >= 2.0**-480) & (size <= 2.0**480))
+    exact = np.all(fits & (_sum_error(minuend, -subtrahend) == 0), axis=1)
+    dx, dy, px, py = delta[exact].T
+    exact[exact] = (_product_error(dx, py) == 0) & (_product_error(dy, px) == 0)
+    dx, dy, px, py = delta.T
+    return np.sign(dx * py - dy * px), exact
+
+
+def _sum_error(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Rounding error ``a + b - fl(a + b)`` of float64 sums, exactly (Knuth's TwoSum; NaN on
+    overflow)."""
+    total = a + b
+    b_part = total - a
+    a_part = total - b_part
+    return (a - a_part) + (b - b_part)
+
+
+def _product_error(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Rounding error ``a * b - fl(a * b)`` of float64 products, exactly for factors zero or
+    within ``2**-480 .. 2**480`` in size (Dekker's TwoProduct with Veltkamp's splitting)."""
+    a_high, a_low = _split(a)
+    b_high, b_low = _split(b)
+    product = a * b
+    return ((a_high * b_high - product) + a_high * b_low + a_low * b_high) + a_low * b_low
+
+
+def _split(a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Float64 values split exactly into high and low halves of 26 significant bits each."""
+    scaled = 134217729.0 * a  # 2**27 + 1
+    high = scaled - (scaled - a)
+    return high, a - high
+
+
+def _integer_orientation(origin: np.ndarray, end: np.ndarray, at: np.ndarray) -> np.ndarray:
+    """(n,) exact signs (+1, 0, -1) of ``cross(end - origin, at - origin)`` for finite float
     points (n, 2) (mm).
 
     Each row's six coordinates are written exactly as integers times a common power of two
