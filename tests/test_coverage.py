@@ -5,12 +5,14 @@ from __future__ import annotations
 
 import math
 from dataclasses import replace
+from fractions import Fraction
 from pathlib import Path
 
 import numpy as np
 import pytest
 import trimesh
 import yaml
+from skimage.measure import marching_cubes
 
 from ribbonplan.evaluation.coverage import (
     _column_crossings,
@@ -20,6 +22,8 @@ from ribbonplan.evaluation.coverage import (
     ray_contains,
     tumour_points,
 )
+from ribbonplan.geometry import inside
+from ribbonplan.geometry.inside import _exact_orientation, grid_points_inside
 from ribbonplan.geometry.shapes import (
     ShapeGeometry,
     from_manifold,
@@ -271,3 +275,62 @@ def test_cli_coverage_json(problem, tmp_path, capsys):
     assert [c["fraction"] for c in result["coverage"]] == [0.5, 1.0]
     assert result["eps_100"] == pytest.approx(math.sqrt(158.25))
     assert main(["coverage", str(problem.source), str(plan_path), "--eps", "-1"]) == 1
+
+
+def _exact_sign(origin: np.ndarray, end: np.ndarray, at: np.ndarray) -> float:
+    """Sign of ``cross(end - origin, at - origin)`` for float (2,) points, in fractions."""
+    ox, oy, ex, ey, ax, ay = (Fraction(float(v)) for v in (*origin, *end, *at))
+    value = (ex - ox) * (ay - oy) - (ey - oy) * (ax - ox)
+    return float((value > 0) - (value < 0))
+
+
+def test_exact_orientation_matches_fractions_on_close_calls():
+    rng = np.random.default_rng(7)
+    count = 3000
+    origin = rng.normal(size=(count, 2)) * 10.0 ** rng.integers(-300, 300, size=(count, 1))
+    direction = rng.normal(size=(count, 2)) * 10.0 ** rng.integers(-5, 5, size=(count, 1))
+    end = origin + direction
+    at = origin + rng.normal(size=(count, 1)) * direction  # on the line but for rounding
+    quarter = slice(0, count, 4)  # grid-like: exact in float64, many exact ties
+    origin[quarter], end[quarter] = (
+        np.round(origin[quarter] * 8) / 8,
+        np.round(end[quarter] * 8) / 8,
+    )
+    at[quarter] = (origin[quarter] + end[quarter]) / 2
+    at[1::9] = 5e-324 * rng.integers(-3, 4, size=(len(at[1::9]), 2))  # subnormal points
+    expected = [_exact_sign(*row) for row in zip(origin, end, at, strict=True)]
+    with np.errstate(over="ignore", invalid="ignore"):
+        sides = _exact_orientation(origin, end, at)
+    np.testing.assert_array_equal(sides, expected)
+    assert {-1.0, 0.0, 1.0} <= set(expected)
+
+
+def _voxel_surface() -> trimesh.Trimesh:
+    """The marching-cubes surface of a voxelised sphere and box (0.25 mm pixels, 1 mm slices,
+    as an imported CT structure): its vertices and many of its edges lie on the points and
+    lines of a 0.5 mm grid, so the orientation tests meet exact ties and close calls."""
+    step = np.array([0.25, 0.25, 1.0])
+    origin = np.array([-3.125, -3.125, -3.5])  # vertices at multiples of 0.25, 0.25, 1 mm
+    axes = [origin[a] + step[a] * np.arange(n) for a, n in enumerate((26, 26, 8))]
+    x, y, z = np.meshgrid(*axes, indexing="ij")
+    solid = (x**2 + y**2 + z**2 <= 2.6**2) | ((x > 0.5) & (y > -1) & (y < 2) & (z < 1.5))
+    field = np.pad(np.where(solid, 1.0, -1.0), 1, constant_values=-1.0)
+    vertices, faces, _, _ = marching_cubes(field, level=0.0, allow_degenerate=False)
+    return trimesh.Trimesh(origin + (vertices - 1.0) * step, faces, process=True)
+
+
+@pytest.mark.parametrize("spacing", [0.5, 1.0])
+def test_points_inside_a_voxel_surface_match_the_ray_test(spacing, monkeypatch):
+    mesh = _voxel_surface()
+    assert mesh.is_watertight
+    close_calls = []
+    exact = inside._exact_orientation
+    monkeypatch.setattr(
+        inside, "_exact_orientation", lambda *rows: close_calls.append(len(rows[0])) or exact(*rows)
+    )
+    fast = grid_points_inside(mesh, spacing)
+    assert sum(close_calls) > 100
+    box = _GridBox.around(mesh.bounds, spacing)
+    grid = box.points(np.arange(int(box.size)))
+    np.testing.assert_array_equal(fast, grid[ray_contains(mesh, grid)])
+    assert len(fast) > 0
