@@ -28,7 +28,7 @@ RAY_DIRECTIONS = (
     np.array([0.7071, -0.6052, 0.3657]),
 )
 #: Relative error bound of the float64 orientation test (Shewchuk's ccwerrboundA, rounded up);
-#: closer calls are decided in exact rational arithmetic.
+#: closer calls are decided exactly (:func:`_exact_orientation`).
 _ORIENT_ERROR = 1e-15
 #: Relative slack when rounding a coordinate range to grid indices (the range only grows).
 _INDEX_SLACK = 1e-9
@@ -179,7 +179,7 @@ def _column_crossings(
     """Where the grid's z columns cross the mesh surface.
 
     A column crosses a triangle when its (x, y) lies inside the triangle's projection, by
-    orientation tests that are exact (float64 with an error bound, rational arithmetic when
+    orientation tests that are exact (float64 with an error bound, exact arithmetic when
     too close to call) with ties broken by simulation of simplicity (the column moved by
     (e, e^2), e -> 0). Each triangle edge is tested in one fixed direction, so that the two
     triangles of an edge agree and every column crosses a closed surface an even number of
