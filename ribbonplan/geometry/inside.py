@@ -12,7 +12,6 @@ organ points (:mod:`ribbonplan.evaluation.dose`) and the synthetic CT of
 from __future__ import annotations
 
 from dataclasses import dataclass
-from fractions import Fraction
 
 import numpy as np
 import trimesh
@@ -29,7 +28,7 @@ RAY_DIRECTIONS = (
     np.array([0.7071, -0.6052, 0.3657]),
 )
 #: Relative error bound of the float64 orientation test (Shewchuk's ccwerrboundA, rounded up);
-#: closer calls are decided in exact rational arithmetic.
+#: closer calls are decided exactly (:func:`_exact_orientation`).
 _ORIENT_ERROR = 1e-15
 #: Relative slack when rounding a coordinate range to grid indices (the range only grows).
 _INDEX_SLACK = 1e-9
@@ -180,7 +179,7 @@ def _column_crossings(
     """Where the grid's z columns cross the mesh surface.
 
     A column crosses a triangle when its (x, y) lies inside the triangle's projection, by
-    orientation tests that are exact (float64 with an error bound, rational arithmetic when
+    orientation tests that are exact (float64 with an error bound, exact arithmetic when
     too close to call) with ties broken by simulation of simplicity (the column moved by
     (e, e^2), e -> 0). Each triangle edge is tested in one fixed direction, so that the two
     triangles of an edge agree and every column crosses a closed surface an even number of
@@ -237,8 +236,8 @@ def _edge_side(
     value = left - right
     side = np.sign(value)
     unsure = np.flatnonzero(np.abs(value) <= _ORIENT_ERROR * (np.abs(left) + np.abs(right)))
-    for n in unsure:
-        side[n] = _exact_orientation(xy[first[n]], xy[second[n]], at[n])
+    if len(unsure):
+        side[unsure] = _exact_orientation(xy[first[unsure]], xy[second[unsure]], at[unsure])
     tie = side == 0
     side[tie] = np.where(
         direction[tie, 1] != 0, -np.sign(direction[tie, 1]), np.sign(direction[tie, 0])
@@ -246,11 +245,77 @@ def _edge_side(
     return value * flip, side * flip
 
 
-def _exact_orientation(origin: np.ndarray, end: np.ndarray, at: np.ndarray) -> float:
-    """Exact sign (+1, 0, -1) of ``cross(end - origin, at - origin)`` for float (2,) points."""
-    ox, oy, ex, ey, ax, ay = (Fraction(float(v)) for v in (*origin, *end, *at))
+def _exact_orientation(origin: np.ndarray, end: np.ndarray, at: np.ndarray) -> np.ndarray:
+    """(n,) exact signs (+1, 0, -1) of ``cross(end - origin, at - origin)`` for finite float
+    points (n, 2) (mm): in float64 where no step of it rounds (:func:`_float_orientation`),
+    else in integer arithmetic (:func:`_integer_orientation`)."""
+    side, exact = _float_orientation(origin, end, at)
+    rest = ~exact
+    if rest.any():
+        side[rest] = _integer_orientation(origin[rest], end[rest], at[rest])
+    return side
+
+
+def _float_orientation(
+    origin: np.ndarray, end: np.ndarray, at: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Float64 ``cross(end - origin, at - origin)`` of points (n, 2) (mm): (n,) its sign, and
+    (n,) whether that sign is exact because its four differences and two products do not
+    round (their error terms, by Knuth's TwoSum and Dekker's TwoProduct, are zero). The
+    differences must be zero or within ``2**-480 .. 2**480`` in size, so that no error term
+    overflows or underflows; a final subtraction of exact products keeps its exact sign."""
+    minuend = np.concatenate([end, at], axis=1)
+    subtrahend = np.concatenate([origin, origin], axis=1)
+    delta = minuend - subtrahend
+    size = np.abs(delta)
+    fits = (delta == 0) | ((size >= 2.0**-480) & (size <= 2.0**480))
+    exact = np.all(fits & (_sum_error(minuend, -subtrahend) == 0), axis=1)
+    dx, dy, px, py = delta[exact].T
+    exact[exact] = (_product_error(dx, py) == 0) & (_product_error(dy, px) == 0)
+    dx, dy, px, py = delta.T
+    return np.sign(dx * py - dy * px), exact
+
+
+def _sum_error(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Rounding error ``a + b - fl(a + b)`` of float64 sums, exactly (Knuth's TwoSum; NaN on
+    overflow)."""
+    total = a + b
+    b_part = total - a
+    a_part = total - b_part
+    return (a - a_part) + (b - b_part)
+
+
+def _product_error(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Rounding error ``a * b - fl(a * b)`` of float64 products, exactly for factors zero or
+    within ``2**-480 .. 2**480`` in size (Dekker's TwoProduct with Veltkamp's splitting)."""
+    a_high, a_low = _split(a)
+    b_high, b_low = _split(b)
+    product = a * b
+    return ((a_high * b_high - product) + a_high * b_low + a_low * b_high) + a_low * b_low
+
+
+def _split(a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Float64 values split exactly into high and low halves of 26 significant bits each."""
+    scaled = 134217729.0 * a  # 2**27 + 1
+    high = scaled - (scaled - a)
+    return high, a - high
+
+
+def _integer_orientation(origin: np.ndarray, end: np.ndarray, at: np.ndarray) -> np.ndarray:
+    """(n,) exact signs (+1, 0, -1) of ``cross(end - origin, at - origin)`` for finite float
+    points (n, 2) (mm).
+
+    Each row's six coordinates are written exactly as integers times a common power of two
+    (``mantissa * 2**(exponent - least exponent)``, Python integers in an object array), so
+    the determinant is evaluated without rounding for the whole batch at once.
+    """
+    values = np.concatenate([origin, end, at], axis=1)
+    mantissa, exponent = np.frexp(values)
+    integer = (mantissa * 2.0**53).astype(np.int64).astype(object)
+    shift = (exponent - exponent.min(axis=1, keepdims=True)).astype(object)
+    ox, oy, ex, ey, ax, ay = (integer << shift).T
     value = (ex - ox) * (ay - oy) - (ey - oy) * (ax - ox)
-    return float((value > 0) - (value < 0))
+    return (value > 0).astype(float) - (value < 0).astype(float)
 
 
 def _parity_fill(column: np.ndarray, z: np.ndarray, box: _GridBox) -> np.ndarray:
