@@ -127,9 +127,24 @@ def _scenario_runs(rng, work: Path, folder: str, timeout: float) -> list[tuple[s
     s, out = str(scenario), work / "planned.json"
     runs = [
         ("inspect", ["inspect", s], None),
-        ("plan", ["plan", s, "--out", str(out), "--stage", "rrt", "--max-iterations", "300",
-                  "--time-limit", "2", "-q"], out),
-    ]  # fmt: skip
+        (
+            "plan",
+            [
+                "plan",
+                s,
+                "--out",
+                str(out),
+                "--stage",
+                "rrt",
+                "--max-iterations",
+                "300",
+                "--time-limit",
+                "2",
+                "-q",
+            ],
+            out,
+        ),
+    ]
     if name in PLANNED:
         plan = str(Path(folder) / f"{name}.plan.json")
         runs += [("verify", ["verify", s, plan], None), ("coverage", ["coverage", s, plan], None)]
@@ -165,9 +180,11 @@ def main() -> None:
     parser.add_argument("--timeout", type=float, default=60.0, help="seconds per run (60)")
     parser.add_argument("--budget", type=float, default=3600.0, help="seconds in all (3600)")
     parser.add_argument(
-        "--heavy-every", type=int, default=10,
+        "--heavy-every",
+        type=int,
+        default=10,
         help="every N-th plan also goes through view, export and dose (10)",
-    )  # fmt: skip
+    )
     args = parser.parse_args()
     print(f"machine: {machine()}")
     print(f"command: {command('benchmarks.fuzz')}")

@@ -80,18 +80,25 @@ def main(argv: Sequence[str] | None = None) -> int:
     )
     parser.add_argument("--seeds", type=int, default=10, help="seeds 0..N-1 (default 10)")
     parser.add_argument(
-        "--scenarios", nargs="*", default=list(SCENARIOS), metavar="PATH",
+        "--scenarios",
+        nargs="*",
+        default=list(SCENARIOS),
+        metavar="PATH",
         help="scenario files (default: the 5 mm and 4.25 mm slots)",
-    )  # fmt: skip
+    )
     parser.add_argument(
-        "--workers", type=int, default=1,
+        "--workers",
+        type=int,
+        default=1,
         help="processes running the seeds (default 1: this process, pinned to one core; "
         "parallel runs share the machine, so their times are a loaded machine's)",
-    )  # fmt: skip
+    )
     parser.add_argument(
-        "--scheduler", default=None, metavar="ADDRESS",
+        "--scheduler",
+        default=None,
+        metavar="ADDRESS",
         help="run the seeds on this Dask scheduler instead (needs ribbonplan[dask])",
-    )  # fmt: skip
+    )
     args = parser.parse_args(argv)
     local = args.workers == 1 and args.scheduler is None
     pinned = pin_one_core() if local else f"{args.workers} workers / {args.scheduler}"

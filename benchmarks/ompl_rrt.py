@@ -339,13 +339,18 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("--seeds", type=int, default=10, help="seeds 0..N-1 (default 10)")
     parser.add_argument(
-        "--scenarios", nargs="+", default=list(SCENARIOS), metavar="NAME",
+        "--scenarios",
+        nargs="+",
+        default=list(SCENARIOS),
+        metavar="NAME",
         help="built-in single-ribbon scenarios (default: narrow-passage two-walls)",
-    )  # fmt: skip
+    )
     parser.add_argument(
-        "--time-limit", type=float, default=RRTSettings().time_limit,
+        "--time-limit",
+        type=float,
+        default=RRTSettings().time_limit,
         help=f"seconds per ribbon for both planners (default {RRTSettings().time_limit:g})",
-    )  # fmt: skip
+    )
     return parser
 
 

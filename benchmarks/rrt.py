@@ -162,13 +162,17 @@ def build_parser() -> argparse.ArgumentParser:
         help=f"seconds per ribbon (default {RRTSettings().time_limit:g}, the planner's)",
     )
     parser.add_argument(
-        "--workers", type=int, default=1,
+        "--workers",
+        type=int,
+        default=1,
         help="processes running the seeds (default 1: this process, pinned to one core)",
-    )  # fmt: skip
+    )
     parser.add_argument(
-        "--scheduler", default=None, metavar="ADDRESS",
+        "--scheduler",
+        default=None,
+        metavar="ADDRESS",
         help="run the seeds on this Dask scheduler instead (needs ribbonplan[dask])",
-    )  # fmt: skip
+    )
     return parser
 
 

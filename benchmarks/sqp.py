@@ -172,8 +172,10 @@ def solver_line(label: str, problem: Problem, seed: int, time_limit: float) -> t
         result, _, report = optimized(problem, rrt, SQPSettings(qp_solver=solver))
         times.append(result.time)
         ok = "ok" if report.valid else "NO"
-        cells.append(f"{result.time:12.2f}{result.qp_time:8.2f}{result.iterations:5d}"
-                     f"{result.objective:12.7f}{ok:>4}")  # fmt: skip
+        cells.append(
+            f"{result.time:12.2f}{result.qp_time:8.2f}{result.iterations:5d}"
+            f"{result.objective:12.7f}{ok:>4}"
+        )
     line = f"{label:<22}{rrt.time:7.2f}{''.join(cells)}{times[0] / times[1]:8.2f}"
     return f"{line}{rrt.time + times[0]:11.2f}", rrt.time + times[0]
 
@@ -203,8 +205,9 @@ def section_solvers(time_limit: float, seeds: int) -> None:
         )
     problem = load_scenario("implant-fig8")
     for max_step in (2.0, 1.0, 0.5):
-        line, _ = solver_line(f"max_step {max_step:g} mm", with_max_step(problem, max_step), 0,
-                              time_limit)  # fmt: skip
+        line, _ = solver_line(
+            f"max_step {max_step:g} mm", with_max_step(problem, max_step), 0, time_limit
+        )
         print(line, flush=True)
 
 

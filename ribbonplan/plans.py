@@ -97,17 +97,33 @@ def solved_ribbon(
     """The solved ribbon of ``spec`` with (T+1, 4, 4) ``poses`` (mm) and (T, 3) ``steps``
     ``(s, k, w)`` (mm, rad, rad); ``extra`` holds statistics written with it."""
     return RibbonPlan(
-        spec.name, SOLVED, spec.channels, spec.width, spec.thickness, spec.dwell_length,
-        np.asarray(poses, float), np.asarray(steps, float).reshape(-1, 3), None, extra or {},
-    )  # fmt: skip
+        spec.name,
+        SOLVED,
+        spec.channels,
+        spec.width,
+        spec.thickness,
+        spec.dwell_length,
+        np.asarray(poses, float),
+        np.asarray(steps, float).reshape(-1, 3),
+        None,
+        extra or {},
+    )
 
 
 def failed_ribbon(spec: RibbonSpec, reason: str, extra: dict[str, Any] | None = None) -> RibbonPlan:
     """The failed ribbon of ``spec`` (no poses, no steps) with the ``reason`` it failed."""
     return RibbonPlan(
-        spec.name, FAILED, spec.channels, spec.width, spec.thickness, spec.dwell_length,
-        np.zeros((0, 4, 4)), np.zeros((0, 3)), reason, extra or {},
-    )  # fmt: skip
+        spec.name,
+        FAILED,
+        spec.channels,
+        spec.width,
+        spec.thickness,
+        spec.dwell_length,
+        np.zeros((0, 4, 4)),
+        np.zeros((0, 3)),
+        reason,
+        extra or {},
+    )
 
 
 @dataclass(frozen=True)

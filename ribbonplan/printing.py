@@ -55,13 +55,28 @@ def printability_problems(scenario: Scenario, profile: Printing | None = None) -
     clearance, lumen, least = scenario.clearance, printing.lumen, printing.min_wall
     walls = []
     if any(ribbon.channels > 1 for ribbon in scenario.ribbons):
-        walls.append(("between the channels of a ribbon", f"pitch {pitch:g} - lumen {lumen:g}",
-                      pitch - lumen))  # fmt: skip
+        walls.append(
+            (
+                "between the channels of a ribbon",
+                f"pitch {pitch:g} - lumen {lumen:g}",
+                pitch - lumen,
+            )
+        )
     if len(scenario.ribbons) > 1:
-        walls.append(("between ribbons", f"clearance {clearance:g} + thickness {thickness:g} - "
-                      f"lumen {lumen:g}", clearance + thickness - lumen))  # fmt: skip
-    walls.append(("to the outer surface", f"clearance {clearance:g} + (thickness {thickness:g} "
-                  f"- lumen {lumen:g}) / 2", clearance + (thickness - lumen) / 2))  # fmt: skip
+        walls.append(
+            (
+                "between ribbons",
+                f"clearance {clearance:g} + thickness {thickness:g} - lumen {lumen:g}",
+                clearance + thickness - lumen,
+            )
+        )
+    walls.append(
+        (
+            "to the outer surface",
+            f"clearance {clearance:g} + (thickness {thickness:g} - lumen {lumen:g}) / 2",
+            clearance + (thickness - lumen) / 2,
+        )
+    )
     return [
         f"the wall {where} is at most {formula} = {wall:.3g} mm, less than min_wall {least:g} mm"
         for where, formula, wall in walls

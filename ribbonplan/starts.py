@@ -72,9 +72,13 @@ class StartOutcome:
     def summary(self) -> dict[str, Any]:
         """The start's entry of the plan's ``"starts"``."""
         return {
-            "start": self.index, "seed": self.seed, "order": self.order,
-            "status": self.plan.status, "solved": self.solved, "objective": self.objective,
-        }  # fmt: skip
+            "start": self.index,
+            "seed": self.seed,
+            "order": self.order,
+            "status": self.plan.status,
+            "solved": self.solved,
+            "objective": self.objective,
+        }
 
 
 def start_settings(rrt: RRTSettings, index: int, vary_order: bool) -> RRTSettings:
@@ -153,10 +157,17 @@ def plan_starts(
         raise ValueError(f"starts must be at least 1, got {starts}")
     rrt, sqp = rrt or RRTSettings(), sqp or SQPSettings()
     tasks = [
-        StartTask(k, problem.scenario, problem.source, stage, init,
-                  start_settings(rrt, k, vary_order), sqp)
+        StartTask(
+            k,
+            problem.scenario,
+            problem.source,
+            stage,
+            init,
+            start_settings(rrt, k, vary_order),
+            sqp,
+        )
         for k in range(starts)
-    ]  # fmt: skip
+    ]
     report = (lambda _index, outcome: on_start(outcome)) if on_start else None
     outcomes = map_ordered(run_start, tasks, workers, scheduler, report)
     best = best_start(outcomes)

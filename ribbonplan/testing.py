@@ -99,10 +99,35 @@ def brute_force_tumour_points(
 #: Values a mutation may put anywhere in a scenario or plan: wrong types, non-finite and huge
 #: numbers, odd strings, empty and deep containers.
 HOSTILE_VALUES = (
-    None, True, False, 0, -1, 1, 2**64, -(10**30), 0.0, -0.0, 1e-300, 1e308, -1e308,
-    float("nan"), float("inf"), float("-inf"), "", "0.5", "nan", "x" * 1000, "r1\nline",
-    "\u202e\u0000", [], {}, [[[[[]]]]], {"box": None}, [1, 2], [1.0, 2.0, 3.0, 4.0],
-)  # fmt: skip
+    None,
+    True,
+    False,
+    0,
+    -1,
+    1,
+    2**64,
+    -(10**30),
+    0.0,
+    -0.0,
+    1e-300,
+    1e308,
+    -1e308,
+    float("nan"),
+    float("inf"),
+    float("-inf"),
+    "",
+    "0.5",
+    "nan",
+    "x" * 1000,
+    "r1\nline",
+    "\u202e\u0000",
+    [],
+    {},
+    [[[[[]]]]],
+    {"box": None},
+    [1, 2],
+    [1.0, 2.0, 3.0, 4.0],
+)
 
 
 def _nodes(data: object, path: tuple = ()) -> list[tuple]:

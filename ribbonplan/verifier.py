@@ -215,10 +215,12 @@ def _check_sweep_work(ribbons: list[RibbonPlan], longest: float) -> None:
     spacing = VERIFY_SAMPLE_SPACING
     total = sum(2 + int(sweep_counts(_swept_steps(r, longest), spacing).sum()) for r in ribbons)
     check_work(
-        "sweep_samples", total, "ribbons",
+        "sweep_samples",
+        total,
+        "ribbons",
         f"cross-sections to sweep (one every {VERIFY_SAMPLE_SPACING} mm of the solved ribbons)",
         "fewer or shorter steps",
-    )  # fmt: skip
+    )
 
 
 def _sweep(spec: RibbonSpec, ribbon: RibbonPlan, longest: float) -> _Sweep:
@@ -262,13 +264,18 @@ def _check_step_bounds(limits: Limits, ribbon: RibbonPlan) -> list[Violation]:
     length, (kappa, tau) = ribbon.steps[:, 0], ribbon.curvatures()
     bad_length = (length <= 0) | (length > limits.max_step * grow)
     found = [
-        Violation(3, ribbon.name, int(t), f"step length {length[t]:.6g} mm is outside "
-                  f"(0, {limits.max_step}]")
+        Violation(
+            3,
+            ribbon.name,
+            int(t),
+            f"step length {length[t]:.6g} mm is outside (0, {limits.max_step}]",
+        )
         for t in np.flatnonzero(bad_length)
-    ]  # fmt: skip
+    ]
     for values, bound, what in (
-        (kappa, limits.max_curvature, "curvature"), (tau, limits.max_torsion, "torsion"),
-    ):  # fmt: skip
+        (kappa, limits.max_curvature, "curvature"),
+        (tau, limits.max_torsion, "torsion"),
+    ):
         found += [
             Violation(3, ribbon.name, int(t), f"|{what}| {abs(values[t]):.6g} exceeds {bound} 1/mm")
             for t in np.flatnonzero(np.abs(values) > bound * grow)

@@ -166,11 +166,17 @@ def test_garg_settings_are_plain_algorithm_1():
     settings = garg_settings(seed=3, order="nearest", max_iterations=100)
     defaults = RRTSettings()
     plain = {
-        "connect_steps": 1, "goal_candidates": 1, "domain_radius": math.inf,
-        "twist_aware": False, "restart_iterations": 0, "bridge_pairs": 0,
-        "zero_probability": 0.0, "steer_probability": 0.0, "passage_bias": 0.0,
+        "connect_steps": 1,
+        "goal_candidates": 1,
+        "domain_radius": math.inf,
+        "twist_aware": False,
+        "restart_iterations": 0,
+        "bridge_pairs": 0,
+        "zero_probability": 0.0,
+        "steer_probability": 0.0,
+        "passage_bias": 0.0,
         "attempts": 1,
-    }  # fmt: skip
+    }
     for name, value in plain.items():
         assert getattr(settings, name) == value != getattr(defaults, name), name
     changed = {

@@ -96,8 +96,18 @@ def test_plan_qp_solvers_reach_the_same_objective(tmp_path):
 
 def test_plan_time_limit_on_the_cpu_clock(tmp_path):
     out = tmp_path / "p.json"
-    result = run("plan", "no-obstacle", "--out", str(out), "--stage", "rrt", "--clock", "cpu",
-                 "--time-limit", "1e-9")  # fmt: skip
+    result = run(
+        "plan",
+        "no-obstacle",
+        "--out",
+        str(out),
+        "--stage",
+        "rrt",
+        "--clock",
+        "cpu",
+        "--time-limit",
+        "1e-9",
+    )
     assert result.returncode == 4, result.stderr
     assert "s of CPU time" in json.loads(out.read_text())["ribbons"][0]["reason"]
     bad = run("plan", "no-obstacle", "--out", str(out), "--clock", "sundial")

@@ -228,15 +228,23 @@ def _obstacles(gap: float):
     x_cap = 0.5 + 2.0 + gap
     return [
         (solids.sphere_solid([x_sphere, 0, 0], r), lambda p: sdf_sphere(p, [x_sphere, 0, 0], r)),
-        (solids.box_solid([0.5 + h + gap, 0.1, 0], [2 * h] * 3),
-         lambda p: sdf_box(p, [0.5 + h + gap, 0.1, 0], [h] * 3)),
-        (solids.box_solid([x_box, 0, 0], [2 * h, 2 * h, 4], ROT45),
-         lambda p: sdf_box(p, [x_box, 0, 0], [h, h, 2], ROT45)),
-        (solids.cylinder_solid([0.5 + r + gap, 0, 0], [0, 1, 0], r, 4.0),
-         lambda p: sdf_cylinder(p, [0.5 + r + gap, 0, 0], [0, 1, 0], r, 4.0)),
-        (solids.cylinder_solid([x_cap, 0, 0], [1, 0, 0], 0.3, 4.0),
-         lambda p: sdf_cylinder(p, [x_cap, 0, 0], [1, 0, 0], 0.3, 4.0)),
-    ]  # fmt: skip
+        (
+            solids.box_solid([0.5 + h + gap, 0.1, 0], [2 * h] * 3),
+            lambda p: sdf_box(p, [0.5 + h + gap, 0.1, 0], [h] * 3),
+        ),
+        (
+            solids.box_solid([x_box, 0, 0], [2 * h, 2 * h, 4], ROT45),
+            lambda p: sdf_box(p, [x_box, 0, 0], [h, h, 2], ROT45),
+        ),
+        (
+            solids.cylinder_solid([0.5 + r + gap, 0, 0], [0, 1, 0], r, 4.0),
+            lambda p: sdf_cylinder(p, [0.5 + r + gap, 0, 0], [0, 1, 0], r, 4.0),
+        ),
+        (
+            solids.cylinder_solid([x_cap, 0, 0], [1, 0, 0], 0.3, 4.0),
+            lambda p: sdf_cylinder(p, [x_cap, 0, 0], [1, 0, 0], 0.3, 4.0),
+        ),
+    ]
 
 
 @pytest.mark.parametrize("gap", [1.25, 0.0, -0.2])
@@ -269,9 +277,10 @@ def test_solid_aabbs_enclose_the_shapes():
     axis = np.array([1.0, -2.0, 0.5])
     cyl = solids.cylinder_solid([1, 2, 3], axis, 2.0, 7.0)
     mesh = trimesh.creation.cylinder(2.0, 7.0, sections=256)
-    mesh.apply_transform(trimesh.transformations.translation_matrix([1, 2, 3]) @ np.r_[
-        np.c_[solids.frame_with_z(axis), np.zeros(3)], [[0, 0, 0, 1]]
-    ])  # fmt: skip
+    mesh.apply_transform(
+        trimesh.transformations.translation_matrix([1, 2, 3])
+        @ np.r_[np.c_[solids.frame_with_z(axis), np.zeros(3)], [[0, 0, 0, 1]]]
+    )
     np.testing.assert_allclose(cyl.aabb_min, mesh.bounds[0], atol=1e-3)
     np.testing.assert_allclose(cyl.aabb_max, mesh.bounds[1], atol=1e-3)
     rot = Rotation.from_euler("xyz", [0.2, 0.4, -0.9]).as_matrix()
@@ -320,11 +329,16 @@ def implant() -> tuple[trimesh.Trimesh, solids.Solid]:
 def test_box_pieces_inside_box_implant(implant):
     mesh, solid = implant
     rng = np.random.default_rng(2)
-    verts = np.stack([
-        box_vertices(rng.uniform(IMPLANT_LO + 5, IMPLANT_HI - 5), rng.uniform(0.5, 3, 3),
-                     Rotation.random(random_state=rng).as_matrix())
-        for _ in range(25)
-    ])  # fmt: skip
+    verts = np.stack(
+        [
+            box_vertices(
+                rng.uniform(IMPLANT_LO + 5, IMPLANT_HI - 5),
+                rng.uniform(0.5, 3, 3),
+                Rotation.random(random_state=rng).as_matrix(),
+            )
+            for _ in range(25)
+        ]
+    )
     batch = col.boundary_clearance(col.ConvexPieces(verts), mesh, solid)
     to_faces = np.concatenate([verts - IMPLANT_LO, IMPLANT_HI - verts], axis=2)  # (P, 8, 6)
     flat = to_faces.reshape(len(verts), -1)

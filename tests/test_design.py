@@ -143,12 +143,20 @@ def _set(*keys_and_value):
         (_set("tumors", []), "tumors: a design needs at least one tumour"),
         (_set("tumors", [{"sphere": {"center": [0, 90, 40], "radius": 5}}]), "tumors[0]: no dwell"),
         (
-            _set("organs", [{"name": "rectum", "shape": {"sphere": {"center": [26.5, -17.9, 45],
-                             "radius": 5}}, "d2cc": 5.0}]),
+            _set(
+                "organs",
+                [
+                    {
+                        "name": "rectum",
+                        "shape": {"sphere": {"center": [26.5, -17.9, 45], "radius": 5}},
+                        "d2cc": 5.0,
+                    }
+                ],
+            ),
             "organs[0] (rectum): overlaps tumors[1]",
         ),
     ],
-)  # fmt: skip
+)
 def test_bad_design_input_is_one_line(tmp_path, change, field):
     out = tmp_path / "out"
     code, errors = run_design(_scenario(tmp_path, change), out)
@@ -160,8 +168,12 @@ def test_plan_refuses_a_design_scenario_and_a_scenario_needs_one_or_the_other(tm
     assert main(["plan", "design-fig8", "--out", str(tmp_path / "p.json")]) == 1
     error = capsys.readouterr().err
     assert "ribbons: the scenario has none, only a design block: ribbonplan design" in error
-    both = _scenario(tmp_path, lambda d: d.update(load_scenario("implant-fig8").scenario.model_dump(
-        mode="json", include={"ribbons"})))  # fmt: skip
+    both = _scenario(
+        tmp_path,
+        lambda d: d.update(
+            load_scenario("implant-fig8").scenario.model_dump(mode="json", include={"ribbons"})
+        ),
+    )
     assert main(["inspect", both]) == 1
     assert "has both ribbons and a design block" in capsys.readouterr().err
     neither = _scenario(tmp_path, lambda d: d.pop("design"))

@@ -90,11 +90,21 @@ def study(coarse, tmp_path_factory):
     write_dwell_plan(dwell_times(problem, plan), folder / "dwells.json")
     dwells = read_dwell_plan(folder / "dwells.json")
     out = folder / "out"
-    code = main([
-        "dicom", str(scenario), str(folder / "plan.json"), "--out", str(out),
-        "--dwells", str(folder / "dwells.json"), "--voxel", str(VOXEL),
-        "--transfer-tube", str(TRANSFER_TUBE),
-    ])  # fmt: skip
+    code = main(
+        [
+            "dicom",
+            str(scenario),
+            str(folder / "plan.json"),
+            "--out",
+            str(out),
+            "--dwells",
+            str(folder / "dwells.json"),
+            "--voxel",
+            str(VOXEL),
+            "--transfer-tube",
+            str(TRANSFER_TUBE),
+        ]
+    )
     assert code == 0
     channels = plan_channels(problem, plan, corner_radius(problem.scenario.printing.lumen))
     ct = sorted(
@@ -144,9 +154,10 @@ def dciodvfy_16_bit(tool: str, path: Path) -> str:
 
 def unaccepted(lines: list[str]) -> list[str]:
     return [
-        line for line in lines
+        line
+        for line in lines
         if line.startswith("Error") or not any(re.search(w, line) for w in ACCEPTED_WARNINGS)
-    ]  # fmt: skip
+    ]
 
 
 def test_every_file_passes_dciodvfy(study):
@@ -379,21 +390,25 @@ def test_the_source_reference_is_the_calibration_never_the_export(coarse, tmp_pa
     _, problem, plan = coarse
     calibrated = calibration(45000.0, "2026-11-20T08:30", "2026-12-05", 73.83)
     dwells = dataclasses.replace(
-        dwell_times(problem, plan), air_kerma_strength=calibrated.treatment_air_kerma,
-        calibration=calibrated, treatment_date="2026-12-05",
-    )  # fmt: skip
+        dwell_times(problem, plan),
+        air_kerma_strength=calibrated.treatment_air_kerma,
+        calibration=calibrated,
+        treatment_date="2026-12-05",
+    )
     export_dicom(problem, plan, tmp_path / "a", dwells=dwells, options=DicomOptions(voxel=VOXEL))
     source = pydicom.dcmread(tmp_path / "a" / "rtplan.dcm").SourceSequence[0]
     assert float(source.ReferenceAirKermaRate) == 45000.0
     assert (source.SourceStrengthReferenceDate, source.SourceStrengthReferenceTime) == (
-        "20261120", "083000",
-    )  # fmt: skip
+        "20261120",
+        "083000",
+    )
     plain = dataclasses.replace(dwell_times(problem, plan), treatment_date="2026-12-01")
     export_dicom(problem, plan, tmp_path / "b", dwells=plain, options=DicomOptions(voxel=VOXEL))
     source = pydicom.dcmread(tmp_path / "b" / "rtplan.dcm").SourceSequence[0]
     assert (source.SourceStrengthReferenceDate, source.SourceStrengthReferenceTime) == (
-        "20261201", "000000",
-    )  # fmt: skip
+        "20261201",
+        "000000",
+    )
 
 
 def test_without_dwells_no_dose_and_no_weights(tmp_path):
@@ -409,10 +424,13 @@ def test_without_dwells_no_dose_and_no_weights(tmp_path):
         )
     }
     assert rois == {
-        "implant": "BRACHY_SRC_APP", "rectum": "OAR", "obstacle 1": "AVOIDANCE",
-        "ch01 (r1[0])": "BRACHY_CHANNEL", "ch02 (r1[1])": "BRACHY_CHANNEL",
+        "implant": "BRACHY_SRC_APP",
+        "rectum": "OAR",
+        "obstacle 1": "AVOIDANCE",
+        "ch01 (r1[0])": "BRACHY_CHANNEL",
+        "ch02 (r1[1])": "BRACHY_CHANNEL",
         "ch03 (r1[2])": "BRACHY_CHANNEL",
-    }  # fmt: skip
+    }
     rtplan = pydicom.dcmread(tmp_path / "out" / "rtplan.dcm")
     for item in rtplan.ApplicationSetupSequence[0].ChannelSequence:
         assert float(item.ChannelTotalTime) == 0 and "FinalCumulativeTimeWeight" not in item
@@ -471,8 +489,9 @@ def test_bad_options_and_invalid_plans_write_nothing(fig8, study, tmp_path):
         with pytest.raises(InputError, match=option):
             export_dicom(problem, plan, tmp_path / "out", options=options)
     plan_file = str(study["out"].parent / "plan.json")
-    code, err = run_cli(["dicom", "implant-fig8", plan_file, "--out", str(tmp_path / "out"),
-                         "--air-kerma", "nan"])  # fmt: skip
+    code, err = run_cli(
+        ["dicom", "implant-fig8", plan_file, "--out", str(tmp_path / "out"), "--air-kerma", "nan"]
+    )
     assert code == 1 and "--air-kerma" in err and err.count("\n") == 1, err
     code, err = run_cli(["dicom", "two-walls", plan_file, "--out", str(tmp_path / "out")])
     assert code == 1 and "scenario" in err  # another scenario's plan is bad input (issue 18)
@@ -496,8 +515,9 @@ def test_partial_plan_writes_the_solved_ribbons_and_exits_4(tmp_path):
     ribbons = (failed_ribbon(problem.ribbons[0], "test"), *plan.ribbons[1:])
     write_plan(dataclasses.replace(plan, ribbons=ribbons), tmp_path / "plan.json")
     out = tmp_path / "out"
-    code, _ = run_cli(["dicom", "multi-ribbon", str(tmp_path / "plan.json"), "--out", str(out),
-                       "--voxel", "4"])  # fmt: skip
+    code, _ = run_cli(
+        ["dicom", "multi-ribbon", str(tmp_path / "plan.json"), "--out", str(out), "--voxel", "4"]
+    )
     assert code == 4
     channels = pydicom.dcmread(out / "rtplan.dcm").ApplicationSetupSequence[0].ChannelSequence
     assert [int(c.ChannelNumber) for c in channels] == list(range(1, 7))

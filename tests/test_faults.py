@@ -35,8 +35,9 @@ def files(tmp_path_factory):
     data["tumors"] = [{"sphere": {"center": [-8.0, 0.0, 55.0], "radius": 5.0}}]
     (folder / "s.yaml").write_text(yaml.safe_dump(data))
     problem = load_scenario(folder / "s.yaml")
-    write_plan(plan_of(problem, [steps_to_entry(problem, s) for s in problem.ribbons]),
-               folder / "p.json")  # fmt: skip
+    write_plan(
+        plan_of(problem, [steps_to_entry(problem, s) for s in problem.ribbons]), folder / "p.json"
+    )
     return folder
 
 
@@ -98,8 +99,15 @@ def test_plan_kill_and_concurrent_writers(files, tmp_path):
 def test_export_kill_and_concurrent_writers(files, tmp_path):
     references = {}
     for lumen in ("1.7", "1.75"):
-        run("export", files / "s.yaml", files / "p.json", "--out", tmp_path / lumen,
-            "--lumen", lumen)  # fmt: skip
+        run(
+            "export",
+            files / "s.yaml",
+            files / "p.json",
+            "--out",
+            tmp_path / lumen,
+            "--lumen",
+            lumen,
+        )
         references[lumen] = _comparable(contents(tmp_path / lumen))
     out = tmp_path / "out"
     shutil.copytree(tmp_path / "1.75", out)

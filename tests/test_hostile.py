@@ -130,8 +130,18 @@ def test_mesh_path_symlink_loop_folder_and_missing(tmp_path, capsys):
 
 
 def test_tiny_lumen(files, tmp_path, capsys):
-    line = one_error(capsys, "export", files / "s.yaml", files / "p.json", "--out", tmp_path,
-                     "--lumen", "1e-6", "--catheter", "1e-6")  # fmt: skip
+    line = one_error(
+        capsys,
+        "export",
+        files / "s.yaml",
+        files / "p.json",
+        "--out",
+        tmp_path,
+        "--lumen",
+        "1e-6",
+        "--catheter",
+        "1e-6",
+    )
     assert line.startswith("ribbonplan export: error: --catheter") and "0.1" in line
 
 
@@ -158,8 +168,9 @@ def test_wild_delta_is_swept_cheaply(files, tmp_path, capsys):
 
 
 def test_sweep_limit_names_its_option(files, capsys):
-    line = one_error(capsys, "verify", files / "s.yaml", files / "p.json",
-                     "--max-sweep-samples", "100")  # fmt: skip
+    line = one_error(
+        capsys, "verify", files / "s.yaml", files / "p.json", "--max-sweep-samples", "100"
+    )
     assert str(files / "p.json") in line and "--max-sweep-samples" in line
     assert main(["verify", str(files / "s.yaml"), str(files / "p.json")]) == 0
     assert work_limits().sweep_samples > 100  # the option lasts for one command
@@ -323,8 +334,11 @@ def test_plan_must_belong_to_the_scenario(files, tmp_path, capsys, change, field
     change(data)
     path = tmp_path / "bad.json"
     path.write_text(json.dumps(data))
-    commands = [["coverage"], ["view", "--html", tmp_path / "v.html"],
-                ["dose", "--out", tmp_path / "dose"]]  # fmt: skip
+    commands = [
+        ["coverage"],
+        ["view", "--html", tmp_path / "v.html"],
+        ["dose", "--out", tmp_path / "dose"],
+    ]
     if field in ("status", "scenario"):  # verify and export check the ribbons as rule 0
         commands += [["verify"], ["export", "--out", tmp_path / "out"]]
     for command, *options in commands:
@@ -348,8 +362,9 @@ def test_number_as_string_and_infinite_time_limit(files, tmp_path, capsys):
     path = tmp_path / "s.yaml"
     path.write_text(yaml.safe_dump(data))
     assert "clearance: must be a number, got '0.5'" in one_error(capsys, "inspect", path)
-    line = one_error(capsys, "plan", files / "s.yaml", "--out", tmp_path / "p.json",
-                     "--time-limit", "inf")  # fmt: skip
+    line = one_error(
+        capsys, "plan", files / "s.yaml", "--out", tmp_path / "p.json", "--time-limit", "inf"
+    )
     assert "--time-limit" in line and not (tmp_path / "p.json").exists()
 
 

@@ -117,8 +117,11 @@ def write_ct(folder: Path, origin, spacing, shape, **change) -> list[Path]:
 ORIGIN, SPACING, SHAPE = np.array([-30.0, -30.0, -5.0]), np.array([0.25, 0.25, 1.0]), (241, 241, 41)
 #: The shapes in LPS (mm): a box whose faces lie halfway between voxel centres, a sphere, an
 #: ellipsoid; their true volumes (mm^3).
-TRUE_VOLUMES = {"implant": 41 * 41 * 31, "tumour-1": 4 / 3 * np.pi * 8**3,
-                "organ-1-rectum": 4 / 3 * np.pi * 10 * 8 * 8}  # fmt: skip
+TRUE_VOLUMES = {
+    "implant": 41 * 41 * 31,
+    "tumour-1": 4 / 3 * np.pi * 8**3,
+    "organ-1-rectum": 4 / 3 * np.pi * 10 * 8 * 8,
+}
 
 
 def masks() -> dict[str, np.ndarray]:
@@ -149,9 +152,17 @@ def third_party(tmp_path_factory) -> Path:
 
 def test_a_study_of_another_program_imports_within_its_volumes(third_party, tmp_path):
     code, errors = run_import(
-        third_party, tmp_path, "--implant", "Applicator", "--tumour", "HR-CTV",
-        "--organ", "Rectum", "--name", "phantom",
-    )  # fmt: skip
+        third_party,
+        tmp_path,
+        "--implant",
+        "Applicator",
+        "--tumour",
+        "HR-CTV",
+        "--organ",
+        "Rectum",
+        "--name",
+        "phantom",
+    )
     assert code == 0, errors
     got = meshes(tmp_path)
     for name, volume in TRUE_VOLUMES.items():
@@ -280,8 +291,9 @@ def test_bad_folders_are_refused(third_party, tmp_path):
     (junk / "notes.txt").write_text("not DICOM")
     code, errors = run_import(junk, tmp_path / "b", "--implant", "Applicator")
     assert code == 1 and "notes.txt: is not a DICOM file" in errors
-    code, errors = run_import(third_party, tmp_path / "c", "--implant", "Applicator",
-                              "--max-grid-points", "1000")  # fmt: skip
+    code, errors = run_import(
+        third_party, tmp_path / "c", "--implant", "Applicator", "--max-grid-points", "1000"
+    )
     assert code == 1 and "CT voxels" in errors, errors
     path = sorted((junk / "ct").iterdir())[3]
     ds = pydicom.dcmread(path)

@@ -14,6 +14,7 @@ import trimesh
 from ribbonplan.channels import Channel, plan_channels
 from ribbonplan.errors import InputError
 from ribbonplan.exporters import labels
+from ribbonplan.exporters.engraving import engrave_labels, engraving_section, engraving_solid
 from ribbonplan.exporters.entry_map import OMITTED_COLOUR, SVG_NAMESPACE, write_entry_map
 from ribbonplan.exporters.labels import (
     CHARACTER_HEIGHT,
@@ -21,9 +22,6 @@ from ribbonplan.exporters.labels import (
     ENGRAVING_DEPTH,
     HOLE_GAP,
     LABEL_GAP,
-    engrave_labels,
-    engraving_section,
-    engraving_solid,
     glyph_strokes,
     layout_labels,
 )

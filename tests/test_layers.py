@@ -57,9 +57,10 @@ def imported_modules(path: Path) -> set[str]:
 
 def test_every_unit_has_a_layer():
     units = {
-        path.stem for path in PACKAGE.iterdir()
+        path.stem
+        for path in PACKAGE.iterdir()
         if path.suffix == ".py" or (path / "__init__.py").is_file()
-    }  # fmt: skip
+    }
     assert units - {"__init__", "scenarios"} == set(LAYER)
 
 

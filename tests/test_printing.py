@@ -75,8 +75,12 @@ def test_inspect_and_plan_warn_up_front_in_one_line(tmp_path):
     assert line.startswith("warning: not printable: the wall between the channels of a ribbon")
     assert "pitch 2.5 - lumen 2.2 = 0.3 mm" in line
     out = str(tmp_path / "p.json")
-    plan = subprocess.run([*RIBBONPLAN, "plan", path, "--stage", "rrt", "--out", out],
-                          capture_output=True, text=True, timeout=300)  # fmt: skip
+    plan = subprocess.run(
+        [*RIBBONPLAN, "plan", path, "--stage", "rrt", "--out", out],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert plan.returncode == 0 and line in plan.stderr.splitlines()
 
 
@@ -128,8 +132,19 @@ def test_export_command_exit_codes_for_walls(fig8, tmp_path, capsys, monkeypatch
     assert main(["export", "implant-fig8", path, "--out", str(out), "--lumen", "2.0"]) == 5
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "less than min_wall 0.6 mm" in err[0] and not out.exists()
-    args = ["export", "implant-fig8", path, "--out", str(out), "--lumen", "1.6", "--catheter",
-            "1.6", "--min-wall", "0.5"]  # fmt: skip
+    args = [
+        "export",
+        "implant-fig8",
+        path,
+        "--out",
+        str(out),
+        "--lumen",
+        "1.6",
+        "--catheter",
+        "1.6",
+        "--min-wall",
+        "0.5",
+    ]
     assert main(args) == 0
     assert "lumen 1.6 mm for a 1.6 mm catheter, min wall 0.5 mm" in capsys.readouterr().out
     assert main(["export", "implant-fig8", path, "--out", str(out), "--lumen", "1.5"]) == 1

@@ -44,10 +44,12 @@ def test_piece_and_dwell_volumes():
 
 def test_piece_vertices_of_many_chains_at_once_equal_each_chain_alone():
     chains = np.stack(
-        [integrate(np.eye(4), np.array([[2.0, k, w], [1.5, -w, k]])) for k, w in
-         [(0.1, 0.0), (0.0, 0.05), (-0.08, 0.03)]],
+        [
+            integrate(np.eye(4), np.array([[2.0, k, w], [1.5, -w, k]]))
+            for k, w in [(0.1, 0.0), (0.0, 0.05), (-0.08, 0.03)]
+        ],
         axis=1,
-    )  # (3 poses, 3 chains, 4, 4)  # fmt: skip
+    )  # (3 poses, 3 chains, 4, 4)
     batched = piece_vertices(chains, WIDTH, THICKNESS)
     assert batched.shape == (2, 3, 8, 3)
     for c in range(3):

@@ -365,9 +365,14 @@ def test_an_unsolved_ribbon_says_where_it_stopped_and_which_gap_blocks_it():
     assert "too narrow for its thickness 2.5 mm plus twice the clearance 1.5 mm" in reason
     settings = bounded(0, 10)
     attempt = Attempt(
-        problem, settings, settings.resolved_step_length(problem), rrt_checker(problem),
-        Footprints(), None, 0,
-    )  # fmt: skip
+        problem,
+        settings,
+        settings.resolved_step_length(problem),
+        rrt_checker(problem),
+        Footprints(),
+        None,
+        0,
+    )
     search = RibbonSearch(attempt, 0)
     assert search._gap_ahead(np.array([8.0, 0.0, 40.0])) == ""  # no passages looked for yet
     search._passage_line()
@@ -476,8 +481,11 @@ def test_dwell_boxes_and_earlier_ribbons_are_obstacles(problems):
     second = problem.ribbons[1]
     # A piece overlapping ribbon r2's start cross-section is in collision for r1 and r3 but
     # not for r2 itself (its own dwell segment is adjacent, not an obstacle).
-    piece = piece_vertices(np.stack([second.start, propagate(second.start, [2.0, 0, 0])]),
-                           second.width, second.thickness)  # fmt: skip
+    piece = piece_vertices(
+        np.stack([second.start, propagate(second.start, [2.0, 0, 0])]),
+        second.width,
+        second.thickness,
+    )
     assert not checker.free(piece, np.zeros(1), owner=0)
     assert checker.free(piece, np.zeros(1), owner=1)
     assert not checker.free(piece, np.zeros(1), owner=2)
@@ -573,9 +581,14 @@ def test_a_connect_keeps_the_steps_before_the_first_blocked_edge(problems):
     problem = problems("two-walls")
     settings = bounded(0, 10)
     attempt = Attempt(
-        problem, settings, settings.resolved_step_length(problem), rrt_checker(problem),
-        Footprints(), None, 0,
-    )  # fmt: skip
+        problem,
+        settings,
+        settings.resolved_step_length(problem),
+        rrt_checker(problem),
+        Footprints(),
+        None,
+        0,
+    )
     search = RibbonSearch(attempt, 0)
     start = search.tree.poses[0]
     far = start[:3, 3] + 200.0 * start[:3, 0]  # straight ahead, beyond the implant wall
@@ -727,8 +740,7 @@ def test_every_builtin_scenario_is_solved_and_verified(problems, name):
         np.testing.assert_allclose(integrate(ribbon.poses[0], ribbon.steps), ribbon.poses)
         assert abs(problem.entry.plane_offset(ribbon.poses[-1, :3, 3])) < 1e-9
         stats = ribbon.extra["rrt"]
-        assert list(stats) == ["status", "iterations", "tree_size", "collision_queries",
-                               "restarts"]  # fmt: skip
+        assert list(stats) == ["status", "iterations", "tree_size", "collision_queries", "restarts"]
         assert stats["collision_queries"] > 0 and stats["tree_size"] >= len(ribbon.steps)
     assert len(result.ribbon_times) == len(problem.ribbons)
     assert 0 < sum(result.ribbon_times) <= result.time

@@ -76,10 +76,13 @@ def ribbon(name: str, x: float, channels: int = 2, tilt: float = 0.0) -> dict:
     return {
         "name": name,
         "channels": channels,
-        "start": {"position": [x, 0, 80], "tangent": (frame @ [0, 0, -1]).tolist(),
-                  "binormal": (frame @ [0, 1, 0]).tolist()},
+        "start": {
+            "position": [x, 0, 80],
+            "tangent": (frame @ [0, 0, -1]).tolist(),
+            "binormal": (frame @ [0, 1, 0]).tolist(),
+        },
         "dwell_length": 5,
-    }  # fmt: skip
+    }
 
 
 def problem_of(ribbons: list[dict], obstacles: list[dict] | None = None, entry=None):
@@ -97,8 +100,9 @@ def jittered(problem, count: int, rng, rotation: float = 0.03, shift: float = 0.
     for spec in problem.ribbons:
         s = np.tile([2.0, 0.0, 0.0], (count, 1))
         p = integrate(spec.start, s)
-        zeta = np.hstack([rng.normal(scale=shift, size=(count, 3)),
-                          rng.normal(scale=rotation, size=(count, 3))])  # fmt: skip
+        zeta = np.hstack(
+            [rng.normal(scale=shift, size=(count, 3)), rng.normal(scale=rotation, size=(count, 3))]
+        )
         p[1:] = perturb(p[1:], zeta)
         poses.append(p)
         steps.append(s)
@@ -110,8 +114,9 @@ def world_of(problem) -> CollisionWorld:
 
 
 def pose_columns(layout: Layout) -> np.ndarray:
-    return np.concatenate([(layout.pose_base[r][1:, None] + np.arange(6)).ravel()
-                           for r in layout.ribbons()])  # fmt: skip
+    return np.concatenate(
+        [(layout.pose_base[r][1:, None] + np.arange(6)).ravel() for r in layout.ribbons()]
+    )
 
 
 def assert_model_matches(term, layout, iterate, rng, columns, eps=1e-5, atol=2e-4):
@@ -143,8 +148,9 @@ def rng():
 
 def noisy_chain(rng, count: int = 6):
     start = lie.exp(np.array([10.0, -20.0, 50.0, 0.3, -0.2, 0.5]))
-    steps = np.column_stack([rng.uniform(1, 2, count), rng.uniform(-0.2, 0.2, count),
-                             rng.uniform(-0.1, 0.1, count)])  # fmt: skip
+    steps = np.column_stack(
+        [rng.uniform(1, 2, count), rng.uniform(-0.2, 0.2, count), rng.uniform(-0.1, 0.1, count)]
+    )
     poses = integrate(start, steps)
     poses[1:] = lie.exp(rng.normal(scale=0.02, size=(count, 6))) @ poses[1:]
     return poses, steps
@@ -190,8 +196,9 @@ def test_local_increments_are_world_increments_about_the_pose(rng):
     turned = moved[:, :3, :3] @ np.swapaxes(poses[:, :3, :3], 1, 2)
     np.testing.assert_allclose(lie.so3_log(turned), zeta[:, 3:], atol=1e-12)
     big = rng.normal(size=6)
-    np.testing.assert_allclose(perturb(poses[0], big),
-                               lie.exp(local_frames(poses[0, :3, 3]) @ big) @ poses[0])  # fmt: skip
+    np.testing.assert_allclose(
+        perturb(poses[0], big), lie.exp(local_frames(poses[0, :3, 3]) @ big) @ poses[0]
+    )
 
 
 def test_dynamics_term_linearization_in_qp_columns(rng):
@@ -220,8 +227,11 @@ def test_entry_terms_match_finite_differences(rng, entry):
     iterate = jittered(problem, 8, rng, rotation=0.1, shift=1.0)
     layout = Layout([8], [True])
     columns = layout.pose_base[0][-1] + np.arange(6)
-    for term in (EntryPlane(layout, problem), EntryInside(layout, problem, 0.53),
-                 ExitAngle(layout, problem)):  # fmt: skip
+    for term in (
+        EntryPlane(layout, problem),
+        EntryInside(layout, problem, 0.53),
+        ExitAngle(layout, problem),
+    ):
         assert_model_matches(term, layout, iterate, rng, columns, eps=1e-6, atol=1e-7)
 
 
@@ -307,8 +317,9 @@ def test_clearances_measured_before_skip_only_what_they_decide(rng, monkeypatch)
 def test_resample_keeps_the_curve_and_lands_exactly(rng):
     problem = load_scenario("no-obstacle")
     spec = problem.ribbons[0]
-    steps = np.column_stack([rng.uniform(1.6, 1.9, 48), rng.uniform(-0.02, 0.02, 48),
-                             rng.uniform(-0.05, 0.05, 48)])  # fmt: skip
+    steps = np.column_stack(
+        [rng.uniform(1.6, 1.9, 48), rng.uniform(-0.02, 0.02, 48), rng.uniform(-0.05, 0.05, 48)]
+    )
     poses = integrate(spec.start, steps)
     count = step_count(steps[:, 0].sum(), 2.0)
     new_poses, new_steps = resample(poses, steps, count)
@@ -475,8 +486,14 @@ def test_plan_carries_both_stages_and_is_reproducible(caplog):
     assert extra["sqp"]["objective"] < extra["sqp"]["objective_before"]
     assert extra["rrt"]["status"] == "solved"
     assert list(extra)[-2:] == ["rrt", "sqp"]
-    assert list(extra["sqp"]) == ["optimized", "objective_before", "objective",
-                                  "total_curvature", "total_torsion", "steps"]  # fmt: skip
+    assert list(extra["sqp"]) == [
+        "optimized",
+        "objective_before",
+        "objective",
+        "total_curvature",
+        "total_torsion",
+        "steps",
+    ]
     (ribbon_,) = first.ribbons
     assert isinstance(ribbon_, RibbonPlan) and first.to_plan(problem).ribbons[0] is ribbon_
     objective = curvature_torsion_objective(ribbon_.steps, problem.weights)

@@ -59,8 +59,12 @@ def test_map_ordered_keeps_the_items_order(workers, tmp_path):
 
 def test_map_ordered_on_a_dask_cluster(cluster):
     assert parallel.map_ordered(square, range(5), scheduler=cluster.scheduler_address) == [
-        0, 1, 4, 9, 16,
-    ]  # fmt: skip
+        0,
+        1,
+        4,
+        9,
+        16,
+    ]
 
 
 def test_bad_worker_count_and_unreachable_scheduler(monkeypatch):

@@ -72,14 +72,24 @@ META = "name: x\nmanufacturer: m\nisotope: Ir-192\nhalf_life_days: 73.83\n"
         ("anisotropy.csv", "r_cm\\theta_deg,0,180\n0,1,1\n1,1\n", "every row"),
         ("anisotropy.csv", "r_cm\\theta_deg,0,90\n0,1,1\n1,1,1\n", "0 to 180"),
         ("source.yaml", "name: x\n", "dose_rate_constant"),
-        ("source.yaml", META + "dose_rate_constant: {value: -1}\nactive_length_cm: 1\n",
-         "dose_rate_constant.*positive"),
-        ("source.yaml", META.replace("73.83", "-1") + "dose_rate_constant: {value: 1}\n"
-         "active_length_cm: 1\n", "half_life_days.*positive"),
-        ("source.yaml", "name: x\nisotope: Ir-192\nhalf_life_days: 1\n"
-         "dose_rate_constant: {value: 1}\nactive_length_cm: 1\n", "manufacturer"),
+        (
+            "source.yaml",
+            META + "dose_rate_constant: {value: -1}\nactive_length_cm: 1\n",
+            "dose_rate_constant.*positive",
+        ),
+        (
+            "source.yaml",
+            META.replace("73.83", "-1") + "dose_rate_constant: {value: 1}\nactive_length_cm: 1\n",
+            "half_life_days.*positive",
+        ),
+        (
+            "source.yaml",
+            "name: x\nisotope: Ir-192\nhalf_life_days: 1\n"
+            "dose_rate_constant: {value: 1}\nactive_length_cm: 1\n",
+            "manufacturer",
+        ),
     ],
-)  # fmt: skip
+)
 def test_malformed_source_file(tmp_path, monkeypatch, file, text, problem):
     original = Path(sources_module.__file__).parent / "sources" / "vs2000"
     folder = tmp_path / "vs2000"
@@ -289,8 +299,12 @@ def test_cli_round_trip(tmp_path):
     rows = _read(out)
     assert list(rows[0]) == ["z_cm", "y_cm", "dose_rate_cGy_per_h_per_U"]
     assert [(row["z_cm"], row["y_cm"]) for row in rows] == [
-        ("0", "1"), ("1", "0"), ("-1", "0"), ("2.5", "-3"), ("0.0", "2.00"),
-    ]  # fmt: skip
+        ("0", "1"),
+        ("1", "0"),
+        ("-1", "0"),
+        ("2.5", "-3"),
+        ("0.0", "2.00"),
+    ]
     source = load_source("vs2000")
     z = np.array([0, 1, -1, 2.5, 0.0])
     y = np.array([1, 0, 0, 3, 2.0])

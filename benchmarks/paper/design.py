@@ -111,10 +111,16 @@ def design_experiment(config: Any) -> dict[str, Any]:
         )
         for method, block in (("ribbons", {}), ("single channels", SINGLE)):
             chosen = with_block(problem, block) if block else problem
-            cases.append({"scenario": design_name, "method": method,
-                          **design_case(chosen, options)})  # fmt: skip
-        cases.append({"scenario": hand_name, "method": "hand-placed",
-                      **hand_case(hand_name, seed, config.time_limit)})  # fmt: skip
+            cases.append(
+                {"scenario": design_name, "method": method, **design_case(chosen, options)}
+            )
+        cases.append(
+            {
+                "scenario": hand_name,
+                "method": "hand-placed",
+                **hand_case(hand_name, seed, config.time_limit),
+            }
+        )
     return {
         "scenario": ", ".join(name for pair in PAIRS for name in pair),
         "settings": {"seed": seed, "time_limit": config.time_limit, "single": SINGLE},

@@ -188,9 +188,10 @@ def straight(experiment: str, problem: Problem, keep_plan: bool) -> dict[str, An
     if keep_plan:
         record["plan"] = plan_to_dict(stages.sqp_plans[MAIN_MODE])
     progress(
-        experiment, f"{problem.name} straight initialisation: {record['status']}, "
+        experiment,
+        f"{problem.name} straight initialisation: {record['status']}, "
         f"verified {record['verified']}",
-    )  # fmt: skip
+    )
     return record
 
 
@@ -379,9 +380,16 @@ def slots(config: Config) -> dict[str, Any]:
             ok, wall, cpu, reason = run_slot_seed(path, seed, budget)
             progress("slots", f"{Path(path).stem}, seed {seed}: {'solved' if ok else reason}")
             runs.append(
-                {"scenario": Path(path).stem, "budget": budget, "seed": seed, "solved": ok,
-                 "seconds": wall, "cpu_seconds": cpu, "reason": reason}
-            )  # fmt: skip
+                {
+                    "scenario": Path(path).stem,
+                    "budget": budget,
+                    "seed": seed,
+                    "solved": ok,
+                    "seconds": wall,
+                    "cpu_seconds": cpu,
+                    "reason": reason,
+                }
+            )
     return {
         "experiment": "slots",
         "scenario": "narrow-passage",

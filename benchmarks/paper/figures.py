@@ -168,8 +168,9 @@ def table1_plot(raw: dict[str, Any], folder: Path) -> Path:
         (PAPER_RRT, "o--", "tab:blue", "RRT, paper"),
         (PAPER_OPT, "s--", "tab:orange", "optimizer, paper"),
     ):
-        axes.plot(channels, [paper[c] for c in channels], marker, color=colour, alpha=0.5,
-                  label=label)  # fmt: skip
+        axes.plot(
+            channels, [paper[c] for c in channels], marker, color=colour, alpha=0.5, label=label
+        )
     axes.set_yscale("log")
     axes.set_xlabel("channels per ribbon")
     axes.set_ylabel("time, s (log scale)")
@@ -221,17 +222,40 @@ def coverage_plot(cov: dict[str, Any], base: dict[str, Any], folder: Path) -> Pa
     styles = {3: "-", 6: "--"}
     for channels in BASELINE_CHANNELS:
         entry = ribbons[channels]
-        axes.plot(EPS_CURVE, 100 * agg.curve(entry["coverage"]), styles[channels],
-                  color="tab:blue", lw=3, alpha=0.6, label=agg.ribbons_label(entry))  # fmt: skip
+        axes.plot(
+            EPS_CURVE,
+            100 * agg.curve(entry["coverage"]),
+            styles[channels],
+            color="tab:blue",
+            lw=3,
+            alpha=0.6,
+            label=agg.ribbons_label(entry),
+        )
         for order, colour, width in (("farthest", "tab:red", 1.8), ("nearest", "tab:green", 1.0)):
             first = single[(channels, order)][0]
-            axes.plot(EPS_CURVE, 100 * agg.curve(first["coverage"]), styles[channels],
-                      color=colour, lw=width, label=agg.single_label(first))  # fmt: skip
+            axes.plot(
+                EPS_CURVE,
+                100 * agg.curve(first["coverage"]),
+                styles[channels],
+                color=colour,
+                lw=width,
+                label=agg.single_label(first),
+            )
     axes.axvline(EPS_HEADLINE, color="grey", lw=0.8)
-    axes.plot([EPS_HEADLINE], [100 * PAPER_COVERAGE["ribbons"]], "b*", ms=12,
-              label="paper: ribbons at 21 mm")  # fmt: skip
-    axes.plot([EPS_HEADLINE], [100 * PAPER_COVERAGE["single"]], "r*", ms=12,
-              label="paper: single channels (18) at 21 mm")  # fmt: skip
+    axes.plot(
+        [EPS_HEADLINE],
+        [100 * PAPER_COVERAGE["ribbons"]],
+        "b*",
+        ms=12,
+        label="paper: ribbons at 21 mm",
+    )
+    axes.plot(
+        [EPS_HEADLINE],
+        [100 * PAPER_COVERAGE["single"]],
+        "r*",
+        ms=12,
+        label="paper: single channels (18) at 21 mm",
+    )
     axes.set_xlabel("coverage radius eps, mm")
     axes.set_ylabel("tumour points covered, %")
     title = f"Coverage of the three tumours of {cov['scenario']} (Sec. VII-B)"

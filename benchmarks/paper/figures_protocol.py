@@ -38,9 +38,11 @@ def counts_plot(raw: dict[str, Any], folder: Path) -> Path:
     figure = Figure(figsize=(6 * len(scenarios), 12.6))
     for column, name in enumerate(scenarios):
         grouped = view.by_case(raw, name)
-        rows = (("dwell segments reached, %", view.reached_fraction),
-                (f"coverage at {EPS_HEADLINE:g} mm, %", view.coverage_at),
-                ("V100 at the prescription, %", view.dose_value("V100")))  # fmt: skip
+        rows = (
+            ("dwell segments reached, %", view.reached_fraction),
+            (f"coverage at {EPS_HEADLINE:g} mm, %", view.coverage_at),
+            ("V100 at the prescription, %", view.dose_value("V100")),
+        )
         for row, (label, value) in enumerate(rows):
             axes = figure.add_subplot(len(rows), len(scenarios), row * len(scenarios) + column + 1)
             for index, (case, records) in enumerate(grouped.items()):
@@ -49,9 +51,15 @@ def counts_plot(raw: dict[str, Any], folder: Path) -> Path:
                 values = [100 * view.medians(entries, value) for entries in fitting]
                 shift = DODGE * (index - (len(grouped) - 1) / 2)
                 marker, size = MARKERS[case[0]]
-                axes.plot([c + shift for c in counts], values, STYLES[case[1]],
-                          marker=marker, markersize=size, color=COLOURS[case[0]],
-                          label=view.case_label(case))  # fmt: skip
+                axes.plot(
+                    [c + shift for c in counts],
+                    values,
+                    STYLES[case[1]],
+                    marker=marker,
+                    markersize=size,
+                    color=COLOURS[case[0]],
+                    label=view.case_label(case),
+                )
             if value is view.coverage_at:
                 paper = f"the paper's single channels at {EPS_HEADLINE:g} mm"
                 axes.axhline(100 * PAPER_COVERAGE["single"], color="grey", lw=0.8, label=paper)
@@ -61,8 +69,9 @@ def counts_plot(raw: dict[str, Any], folder: Path) -> Path:
     named = {}  # every line once, by its label, the paper's line too
     for axes in figure.axes:
         named.update(zip(*reversed(axes.get_legend_handles_labels()), strict=True))
-    figure.legend(list(named.values()), list(named), loc="lower center", ncol=3, fontsize=8,
-                  frameon=False)  # fmt: skip
+    figure.legend(
+        list(named.values()), list(named), loc="lower center", ncol=3, fontsize=8, frameon=False
+    )
     figure.tight_layout(rect=(0, 0.05, 1, 1))
     return save_figure(figure, folder / "protocol-counts.png")
 
@@ -97,8 +106,14 @@ def fig9(raw: dict[str, Any], folder: Path) -> list[Path]:
     first = min(raw["settings"]["seeds"])
     for name in raw["scenarios"]:
         for channels in PROTOCOL_FIGURE_CHANNELS:
-            kept = [r for r in raw["runs"] if r["scenario"] == name and r["seed"] == first
-                    and r["channels"] == channels and "plan" in r]  # fmt: skip
+            kept = [
+                r
+                for r in raw["runs"]
+                if r["scenario"] == name
+                and r["seed"] == first
+                and r["channels"] == channels
+                and "plan" in r
+            ]
             if not kept:
                 continue
             kept.sort(key=lambda r: view.CASES.index((r["method"], r["order"])))

@@ -52,14 +52,28 @@ def ablation_table(raw: dict[str, Any]) -> str:
     """One row per scenario and variant."""
     rows = []
     for (name, variant), records in by_scenario_variant(raw).items():
-        rows.append([
-            f"`{name}`", variant, f"{records[0]['iterations']}", f"{records[0]['bound']:.2f}",
-            count_cell(records, "reached"), count_cell(records, "within_bound"),
-            rad_cell(spent(records)), rad_cell(spent(records, "net_turn")),
-        ])  # fmt: skip
-    header = ["scenario", "variant", "iterations per channel", "total curvature bound rad",
-              "dwell segments reached", "within the bound",
-              "total curvature of the reached, rad", "net turn of the reached, rad"]  # fmt: skip
+        rows.append(
+            [
+                f"`{name}`",
+                variant,
+                f"{records[0]['iterations']}",
+                f"{records[0]['bound']:.2f}",
+                count_cell(records, "reached"),
+                count_cell(records, "within_bound"),
+                rad_cell(spent(records)),
+                rad_cell(spent(records, "net_turn")),
+            ]
+        )
+    header = [
+        "scenario",
+        "variant",
+        "iterations per channel",
+        "total curvature bound rad",
+        "dwell segments reached",
+        "within the bound",
+        "total curvature of the reached, rad",
+        "net turn of the reached, rad",
+    ]
     return table(header, rows)
 
 

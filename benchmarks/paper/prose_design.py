@@ -19,17 +19,31 @@ INTRO = (
     "*s*: the whole design (or plan and dose) on one core."
 )
 HEADER = (
-    "scenario", "method", "ribbons (channels)", "channels loaded", "V100", "D90 Gy",
-    "normal tissue >= P cm³", "mucosa >= 200 %", "COIN", "organs' D2cc Gy (limit)",
-    "total time s", "s",
-)  # fmt: skip
+    "scenario",
+    "method",
+    "ribbons (channels)",
+    "channels loaded",
+    "V100",
+    "D90 Gy",
+    "normal tissue >= P cm³",
+    "mucosa >= 200 %",
+    "COIN",
+    "organs' D2cc Gy (limit)",
+    "total time s",
+    "s",
+)
 
 
 def row(case: dict[str, Any]) -> list[str]:
     """One case's row."""
     if "error" in case:
-        return [case["scenario"], case["method"], f"refused: {case['error']}", *["-"] * 8,
-                f"{case['seconds']:.0f}"]  # fmt: skip
+        return [
+            case["scenario"],
+            case["method"],
+            f"refused: {case['error']}",
+            *["-"] * 8,
+            f"{case['seconds']:.0f}",
+        ]
     every, loading = case["statistics"], case["loading"]
     widths = ", ".join(str(n) for n in case["channels_per_ribbon"])
     organs = (
@@ -38,12 +52,19 @@ def row(case: dict[str, Any]) -> list[str]:
     )
     valid = "" if case["valid"] and case["solved"] == case["ribbons"] else " (not all valid)"
     return [
-        case["scenario"], case["method"], f"{case['ribbons']} ({widths}){valid}",
-        f"{loading['channels_loaded']} of {loading['channels']}", percent(every["V100"]),
-        f"{every['D90']:.2f}", f"{case['normal_tissue']['V100_cc']:.1f}",
-        percent(case["mucosa"]["V200"]), f"{case['indices']['COIN']:.3f}", organs,
-        f"{case['total_time']:.0f}", f"{case['seconds']:.0f}",
-    ]  # fmt: skip
+        case["scenario"],
+        case["method"],
+        f"{case['ribbons']} ({widths}){valid}",
+        f"{loading['channels_loaded']} of {loading['channels']}",
+        percent(every["V100"]),
+        f"{every['D90']:.2f}",
+        f"{case['normal_tissue']['V100_cc']:.1f}",
+        percent(case["mucosa"]["V200"]),
+        f"{case['indices']['COIN']:.3f}",
+        organs,
+        f"{case['total_time']:.0f}",
+        f"{case['seconds']:.0f}",
+    ]
 
 
 def findings(cases: list[dict[str, Any]]) -> str:
@@ -51,9 +72,10 @@ def findings(cases: list[dict[str, Any]]) -> str:
     lines = []
     by = {(c["scenario"], c["method"]): c for c in cases}
     for design_name, hand_name in (
-        ("design-fig8", "implant-fig8"), ("design-oar", "implant-oar"),
+        ("design-fig8", "implant-fig8"),
+        ("design-oar", "implant-oar"),
         ("design-crowded", "implant-crowded"),
-    ):  # fmt: skip
+    ):
         ribbons, single = by.get((design_name, "ribbons")), by.get((design_name, "single channels"))
         hand = by.get((hand_name, "hand-placed"))
         if not ribbons or not single or not hand or any("error" in c for c in (ribbons, single)):
@@ -78,9 +100,12 @@ def verdict(by: dict[tuple[str, str], dict[str, Any]]) -> str:
     """The plain answer: where ribbons help, from every scenario with all three cases."""
     pairs = [
         (by.get((d, "ribbons")), by.get((d, "single channels")), by.get((h, "hand-placed")))
-        for d, h in (("design-fig8", "implant-fig8"), ("design-oar", "implant-oar"),
-                     ("design-crowded", "implant-crowded"))
-    ]  # fmt: skip
+        for d, h in (
+            ("design-fig8", "implant-fig8"),
+            ("design-oar", "implant-oar"),
+            ("design-crowded", "implant-crowded"),
+        )
+    ]
     pairs = [p for p in pairs if all(c and "error" not in c for c in p)]
     if not pairs:
         return ""

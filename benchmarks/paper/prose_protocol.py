@@ -96,8 +96,14 @@ def maximum_table(grouped: dict[view.Case, view.Records]) -> str:
         at = view.at_maximum(records)
         count = spread(view.feasible_maxima(records), lambda v: f"{v:g}")
         rows.append([view.case_label(case), count, *measures(at)])
-    header = ["case", "channels per group", f"coverage at {EPS_HEADLINE:g} mm", "eps_100 mm",
-              "V100", "D90 Gy"]  # fmt: skip
+    header = [
+        "case",
+        "channels per group",
+        f"coverage at {EPS_HEADLINE:g} mm",
+        "eps_100 mm",
+        "V100",
+        "D90 Gy",
+    ]
     return table(header, rows)
 
 
@@ -112,8 +118,10 @@ def equal_table(grouped: dict[view.Case, view.Records], counts: list[int]) -> st
                 cells.append("does not fit")
                 continue
             v100 = view.medians(fitting, view.dose_value("V100"))
-            cells.append(f"{percent(view.medians(fitting, view.coverage_at))} / "
-                         f"{number_or_dash(v100, percent)}")  # fmt: skip
+            cells.append(
+                f"{percent(view.medians(fitting, view.coverage_at))} / "
+                f"{number_or_dash(v100, percent)}"
+            )
         rows.append([f"{c} per group", *cells])
     return table(["channels", *(view.case_label(case) for case in grouped)], rows)
 
@@ -141,8 +149,11 @@ def section_protocol(results: dict[str, dict[str, Any]], out: Path) -> str | Non
     if raw is None:
         return None
     folder = out / "figures"
-    parts = ["## The paper's protocol: ribbons against single channels, where space is tight",
-             intro(raw), run_note(raw, seed_text(raw["settings"]["seeds"]))]  # fmt: skip
+    parts = [
+        "## The paper's protocol: ribbons against single channels, where space is tight",
+        intro(raw),
+        run_note(raw, seed_text(raw["settings"]["seeds"])),
+    ]
     for name in raw["scenarios"]:
         parts += scenario_block(raw, name)
     counts = figures.counts_plot(raw, folder)
@@ -219,8 +230,11 @@ def scenario_findings(raw: dict[str, Any], name: str) -> str:
 def saturation(grouped: dict[view.Case, view.Records]) -> str:
     """The least count at which the ribbons' coverage at the headline radius is complete."""
     ribbons = grouped[view.CASES[0]]
-    full = [c for c, entries in sorted(ribbons.items())
-            if entries[0]["fits"] and view.medians(entries, view.coverage_at) >= 1.0]  # fmt: skip
+    full = [
+        c
+        for c, entries in sorted(ribbons.items())
+        if entries[0]["fits"] and view.medians(entries, view.coverage_at) >= 1.0
+    ]
     if not full:
         return f"The ribbons never cover every tumour point at {EPS_HEADLINE:g} mm."
     return (

@@ -120,9 +120,12 @@ def protocol_task(task: ProtocolTask) -> dict[str, Any]:
     """One task's raw record: whether the scenario fits (and why not), the channels reached
     (dwell segments of solved ribbons) of all, coverage, dose and the planning seconds."""
     record: dict[str, Any] = {
-        "scenario": task.scenario, "channels": task.channels, "method": task.method,
-        "order": task.order, "seed": task.seed,
-    }  # fmt: skip
+        "scenario": task.scenario,
+        "channels": task.channels,
+        "method": task.method,
+        "order": task.order,
+        "seed": task.seed,
+    }
     begun = time.perf_counter()
     try:
         original = load_scenario(task.scenario, channels=task.channels)
@@ -261,14 +264,20 @@ def ablation_task(task: AblationTask) -> dict[str, Any]:
     reached = [r for r in plan.ribbons if records.solved(r)]
     spent = [r.totals().total_curvature for r in reached]
     return {
-        "scenario": task.scenario, "variant": task.variant, "seed": task.seed,
-        "iterations": iterations, "lifted": lifted,
-        "segments": len(plan.ribbons), "reached": len(spent),
-        "verified": verified(single, plan), "bound": bound, "total_curvature": spent,
+        "scenario": task.scenario,
+        "variant": task.variant,
+        "seed": task.seed,
+        "iterations": iterations,
+        "lifted": lifted,
+        "segments": len(plan.ribbons),
+        "reached": len(spent),
+        "verified": verified(single, plan),
+        "bound": bound,
+        "total_curvature": spent,
         "net_turn": [net_turn(r.poses) for r in reached],
         "within_bound": int(np.count_nonzero(np.asarray(spent) <= bound)),
         "seconds": time.perf_counter() - begun,
-    }  # fmt: skip
+    }
 
 
 def ablation(config: Config) -> dict[str, Any]:

@@ -91,9 +91,12 @@ def _work_limit_arguments(parser: argparse.ArgumentParser) -> None:
     defaults = WorkLimits()
     for name, option in OPTIONS.items():
         parser.add_argument(
-            option, type=int, metavar="N", default=argparse.SUPPRESS,
+            option,
+            type=int,
+            metavar="N",
+            default=argparse.SUPPRESS,
             help=f"work limit: most {name.replace('_', ' ')} (default {getattr(defaults, name)})",
-        )  # fmt: skip
+        )
 
 
 def _set_work_limits(args: argparse.Namespace) -> None:

@@ -78,9 +78,14 @@ def run(args: argparse.Namespace) -> int:
     with planner_progress(console, enabled=show_progress) as (progress, _):
         try:
             run = run_baseline(
-                problem, args.out, order=args.order, seed=args.seed,
-                time_limit=args.time_limit, progress=progress, method=args.method,
-            )  # fmt: skip
+                problem,
+                args.out,
+                order=args.order,
+                seed=args.seed,
+                time_limit=args.time_limit,
+                progress=progress,
+                method=args.method,
+            )
         except ScenarioError as error:
             raise InputError(
                 f"--method {args.method}", f"the single channels do not fit: {error}"

@@ -28,9 +28,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     """SCENARIO, PLAN, ``--channels``, ``--eps`` and ``--json``."""
     scenario_arguments(parser, plan_file=True)
     parser.add_argument(
-        "--eps", type=float, nargs="+", default=[DEFAULT_COVERAGE_RADIUS], metavar="E",
+        "--eps",
+        type=float,
+        nargs="+",
+        default=[DEFAULT_COVERAGE_RADIUS],
+        metavar="E",
         help=f"coverage radii in mm (default {DEFAULT_COVERAGE_RADIUS:g})",
-    )  # fmt: skip
+    )
     parser.add_argument("--json", action="store_true", help="print the result as JSON")
 
 

@@ -32,26 +32,37 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("scenario", metavar="SCENARIO", help="scenario with a design block")
     parser.add_argument("--out", required=True, type=Path, metavar="DIR", help="output folder")
     parser.add_argument(
-        "--seed", type=int, default=defaults.seed,
+        "--seed",
+        type=int,
+        default=defaults.seed,
         help=f"RRT seed of the first routing start (default {defaults.seed})",
-    )  # fmt: skip
+    )
     parser.add_argument(
-        "--time-limit", type=float, default=defaults.time_limit, metavar="S",
+        "--time-limit",
+        type=float,
+        default=defaults.time_limit,
+        metavar="S",
         help=f"RRT seconds per ribbon and start (default {defaults.time_limit:g})",
-    )  # fmt: skip
+    )
     parser.add_argument(
-        "--workers", type=int, default=defaults.workers, metavar="N",
+        "--workers",
+        type=int,
+        default=defaults.workers,
+        metavar="N",
         help="processes for the candidates and the routing starts (default 1: in this "
         "process); the design does not depend on it",
-    )  # fmt: skip
+    )
     parser.add_argument(
-        "--scheduler", default=None, metavar="ADDRESS",
+        "--scheduler",
+        default=None,
+        metavar="ADDRESS",
         help="run them on the Dask cluster of this scheduler (needs ribbonplan[dask])",
-    )  # fmt: skip
+    )
     parser.add_argument(
-        "--allow-missed-limits", action="store_true",
+        "--allow-missed-limits",
+        action="store_true",
         help="write the design even when the organ limits leave V100 below 95 %%",
-    )  # fmt: skip
+    )
     quiet_argument(parser)
 
 
@@ -63,9 +74,11 @@ def run(args: argparse.Namespace) -> int:
     problem = load_problem(args, design=True)
     check_output(args, problem, args.out, folder=True, writes=output_names(problem.name))
     options = DesignOptions(
-        seed=args.seed, time_limit=args.time_limit, workers=args.workers,
+        seed=args.seed,
+        time_limit=args.time_limit,
+        workers=args.workers,
         scheduler=args.scheduler,
-    )  # fmt: skip
+    )
     say = None if args.quiet else (lambda text: print(f"design: {text}", file=sys.stderr))
     with naming_file(problem.source):
         result = design(problem, options, say)
@@ -88,8 +101,9 @@ def _summarise(result, written: list[Path]) -> None:
         mine = [d for d in result.dose.dwells.dwells if d.ribbon == spec.name]
         loaded = len({d.channel for d in mine if d.time > 0})
         total = sum(d.time for d in mine)
-        table.add_row(spec.name, str(spec.channels), f"{spec.dwell_length:g}", str(loaded),
-                      f"{total:.1f}")  # fmt: skip
+        table.add_row(
+            spec.name, str(spec.channels), f"{spec.dwell_length:g}", str(loaded), f"{total:.1f}"
+        )
     console.print(table)
     every, normal = dose["statistics"]["all"], dose["normal_tissue"]
     organs = "; ".join(

@@ -48,54 +48,85 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     scenario_arguments(parser, plan_file=True)
     parser.add_argument("--out", required=True, type=Path, metavar="DIR", help="output folder")
     parser.add_argument(
-        "--dwells", type=Path, metavar="DWELLS.json",
+        "--dwells",
+        type=Path,
+        metavar="DWELLS.json",
         help="dwells.json of `ribbonplan dose` for this scenario and plan: dwell times in the "
         "RT Plan and the RT Dose",
-    )  # fmt: skip
+    )
+    _study_arguments(parser)
+    _delivery_arguments(parser)
+
+
+def _study_arguments(parser: argparse.ArgumentParser) -> None:
+    """The patient, the synthetic CT and the channels' ROIs."""
     parser.add_argument(
         "--patient-id", default=PHANTOM, metavar="ID", help=f"Patient ID (default {PHANTOM!r})"
     )
     parser.add_argument(
-        "--patient-name", default=PHANTOM_NAME, metavar="N",
+        "--patient-name",
+        default=PHANTOM_NAME,
+        metavar="N",
         help=f"Patient's Name, DICOM PN as family^given (default {PHANTOM_NAME!r})",
-    )  # fmt: skip
+    )
     parser.add_argument(
-        "--voxel", type=float, default=DEFAULT_VOXEL, metavar="MM",
+        "--voxel",
+        type=float,
+        default=DEFAULT_VOXEL,
+        metavar="MM",
         help=f"voxel size of the synthetic CT in mm (default {DEFAULT_VOXEL:g})",
-    )  # fmt: skip
+    )
     parser.add_argument(
-        "--material-hu", type=int, default=DEFAULT_MATERIAL_HU, metavar="HU",
+        "--material-hu",
+        type=int,
+        default=DEFAULT_MATERIAL_HU,
+        metavar="HU",
         help=f"CT number of the printing material in HU (default {DEFAULT_MATERIAL_HU})",
-    )  # fmt: skip
+    )
     parser.add_argument(
-        "--transfer-tube", type=float, default=0.0, metavar="MM",
-        help="transfer tube length in mm, from the afterloader to the entry face, added to the "
-        "channels' inner and effective lengths (default 0: not given)",
-    )  # fmt: skip
-    parser.add_argument(
-        "--lumen", type=float, metavar="MM",
+        "--lumen",
+        type=float,
+        metavar="MM",
         help="lumen diameter in mm of the channel ROIs and the CT's air (default: the "
         "scenario's printing block, else 1.75)",
-    )  # fmt: skip
+    )
+
+
+def _delivery_arguments(parser: argparse.ArgumentParser) -> None:
+    """The afterloader, its transfer tube and the source of a plan without dwell times."""
     parser.add_argument(
-        "--source", metavar="ID",
+        "--transfer-tube",
+        type=float,
+        default=0.0,
+        metavar="MM",
+        help="transfer tube length in mm, from the afterloader to the entry face, added to the "
+        "channels' inner and effective lengths (default 0: not given)",
+    )
+    parser.add_argument(
+        "--source",
+        metavar="ID",
         help=f"source model of the plan without --dwells (default {DEFAULT_SOURCE}; with "
         "--dwells the file's)",
-    )  # fmt: skip
+    )
     parser.add_argument(
-        "--air-kerma", type=float, metavar="U",
+        "--air-kerma",
+        type=float,
+        metavar="U",
         help=f"air-kerma strength S_K in U without --dwells (default {DEFAULT_AIR_KERMA:g}; "
         "with --dwells the file's)",
-    )  # fmt: skip
+    )
     parser.add_argument(
-        "--source-date", metavar="DATE",
+        "--source-date",
+        metavar="DATE",
         help="the day --air-kerma holds, without --dwells (default today; with --dwells the "
         "file's calibration or treatment day)",
-    )  # fmt: skip
+    )
     parser.add_argument(
-        "--machine", default=DEFAULT_MACHINE, metavar="NAME",
+        "--machine",
+        default=DEFAULT_MACHINE,
+        metavar="NAME",
         help=f"Treatment Machine Name, the afterloader (default {DEFAULT_MACHINE!r})",
-    )  # fmt: skip
+    )
 
 
 def run(args: argparse.Namespace) -> int:
@@ -114,12 +145,17 @@ def run(args: argparse.Namespace) -> int:
                     f"--{option.replace('_', '-')}", "comes from the --dwells file; omit it"
                 )
     options = DicomOptions(
-        patient_id=args.patient_id, patient_name=args.patient_name, voxel=args.voxel,
-        material_hu=args.material_hu, transfer_tube=args.transfer_tube, lumen=args.lumen,
+        patient_id=args.patient_id,
+        patient_name=args.patient_name,
+        voxel=args.voxel,
+        material_hu=args.material_hu,
+        transfer_tube=args.transfer_tube,
+        lumen=args.lumen,
         source=args.source or DEFAULT_SOURCE,
         air_kerma=DEFAULT_AIR_KERMA if args.air_kerma is None else args.air_kerma,
-        source_date=args.source_date, machine=args.machine,
-    )  # fmt: skip
+        source_date=args.source_date,
+        machine=args.machine,
+    )
     check_source(options.source, options.air_kerma)  # before the plan is verified
     console = stdout_console()
     try:
@@ -136,8 +172,10 @@ def run(args: argparse.Namespace) -> int:
         f"({nz} slices in ct/), rtstruct.dcm ({report.rois} ROIs, {report.contours} contours), "
         f"rtplan.dcm ({report.channels} channels, {report.control_points} control points)"
         + (", rtdose.dcm" if report.dose else ""),
-        markup=False, highlight=False, soft_wrap=True,
-    )  # fmt: skip
+        markup=False,
+        highlight=False,
+        soft_wrap=True,
+    )
     for name in report.skipped:
         log.warning("ribbon %s is not solved and was not written", name)
     return EXIT_NOT_SOLVED if report.skipped else EXIT_OK

@@ -35,22 +35,31 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     scenario_arguments(parser, plan_file=True)
     parser.add_argument("--out", required=True, metavar="DIR", help="folder to write into")
     defaults = Printing()
-    for name, what in (("catheter", "catheter diameter"), ("lumen", "lumen diameter cut"),
-                       ("min_wall", "least printable wall")):  # fmt: skip
+    for name, what in (
+        ("catheter", "catheter diameter"),
+        ("lumen", "lumen diameter cut"),
+        ("min_wall", "least printable wall"),
+    ):
         parser.add_argument(
-            f"--{name.replace('_', '-')}", type=float, metavar="MM",
+            f"--{name.replace('_', '-')}",
+            type=float,
+            metavar="MM",
             help=f"{what} in mm (default: the scenario's printing block, else "
             f"{getattr(defaults, name):g})",
-        )  # fmt: skip
+        )
     parser.add_argument(
-        "--transfer-tube", type=float, default=0.0, metavar="L",
+        "--transfer-tube",
+        type=float,
+        default=0.0,
+        metavar="L",
         help="transfer tube length in mm, from the afterloader to the entry face, added to "
         "the inner and effective lengths of channels.csv (default 0: not given)",
-    )  # fmt: skip
+    )
     parser.add_argument(
-        "--allow-thin-walls", action="store_true",
+        "--allow-thin-walls",
+        action="store_true",
         help="export even when a wall is thinner than the printing profile's min wall",
-    )  # fmt: skip
+    )
 
 
 def run(args: argparse.Namespace) -> int:
@@ -65,9 +74,13 @@ def run(args: argparse.Namespace) -> int:
     try:
         with naming_plan(args):
             exported = export(
-                problem, plan, args.out, printing=printing,
-                allow_thin_walls=args.allow_thin_walls, transfer_tube=args.transfer_tube,
-            )  # fmt: skip
+                problem,
+                plan,
+                args.out,
+                printing=printing,
+                allow_thin_walls=args.allow_thin_walls,
+                transfer_tube=args.transfer_tube,
+            )
     except InvalidPlanError as error:
         print_report(error.report, console)
         console.print("nothing exported: the plan breaks the rules above", markup=False)

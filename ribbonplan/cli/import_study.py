@@ -16,22 +16,50 @@ from .common import EXIT_OK, stdout_console
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """DICOM_DIR, ``--out`` and the ROIs to import."""
-    parser.add_argument("dicom_dir", metavar="DICOM_DIR", type=Path,
-                        help="folder of one CT series and its RT Structure Set")  # fmt: skip
+    parser.add_argument(
+        "dicom_dir",
+        metavar="DICOM_DIR",
+        type=Path,
+        help="folder of one CT series and its RT Structure Set",
+    )
     parser.add_argument("--out", required=True, type=Path, metavar="DIR", help="output folder")
-    parser.add_argument("--implant", required=True, metavar="ROI",
-                        help="the applicator's ROI (or the cavity's), the implant")  # fmt: skip
-    parser.add_argument("--tumour", action="append", default=[], metavar="ROI",
-                        help="a target ROI (HR-CTV); repeat for several")  # fmt: skip
-    parser.add_argument("--organ", action="append", default=[], metavar="ROI[:D2CC_GY]",
-                        help="an organ at risk, with its D2cc limit in Gy; repeat")  # fmt: skip
-    parser.add_argument("--obstacle", action="append", default=[], metavar="ROI",
-                        help="a region the channels must avoid; repeat")  # fmt: skip
-    parser.add_argument("--entry", default="auto", metavar="auto|disk:CX,CY,CZ,NX,NY,NZ,R",
-                        help="the entry region: auto (the largest disk on the implant's largest "
-                        "flat face) or a disk in mm (default auto)")  # fmt: skip
-    parser.add_argument("--name", metavar="NAME",
-                        help="the scenario's name and file (default: the folder's)")  # fmt: skip
+    parser.add_argument(
+        "--implant",
+        required=True,
+        metavar="ROI",
+        help="the applicator's ROI (or the cavity's), the implant",
+    )
+    parser.add_argument(
+        "--tumour",
+        action="append",
+        default=[],
+        metavar="ROI",
+        help="a target ROI (HR-CTV); repeat for several",
+    )
+    parser.add_argument(
+        "--organ",
+        action="append",
+        default=[],
+        metavar="ROI[:D2CC_GY]",
+        help="an organ at risk, with its D2cc limit in Gy; repeat",
+    )
+    parser.add_argument(
+        "--obstacle",
+        action="append",
+        default=[],
+        metavar="ROI",
+        help="a region the channels must avoid; repeat",
+    )
+    parser.add_argument(
+        "--entry",
+        default="auto",
+        metavar="auto|disk:CX,CY,CZ,NX,NY,NZ,R",
+        help="the entry region: auto (the largest disk on the implant's largest "
+        "flat face) or a disk in mm (default auto)",
+    )
+    parser.add_argument(
+        "--name", metavar="NAME", help="the scenario's name and file (default: the folder's)"
+    )
 
 
 def organ(text: str) -> tuple[str, float | None]:
@@ -51,10 +79,12 @@ def organ(text: str) -> tuple[str, float | None]:
 def run(args: argparse.Namespace) -> int:
     """Import the study and write the scenario."""
     request = Request(
-        implant=args.implant, tumours=tuple(args.tumour),
-        organs=tuple(organ(text) for text in args.organ), obstacles=tuple(args.obstacle),
+        implant=args.implant,
+        tumours=tuple(args.tumour),
+        organs=tuple(organ(text) for text in args.organ),
+        obstacles=tuple(args.obstacle),
         entry=args.entry,
-    )  # fmt: skip
+    )
     name = args.name or args.dicom_dir.resolve().name or "imported"
     source, out = args.dicom_dir.resolve(), args.out.resolve()
     if out == source or source in out.parents:

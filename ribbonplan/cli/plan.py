@@ -41,41 +41,57 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     scenario_arguments(parser)
     parser.add_argument("--out", required=True, metavar="PLAN", help="plan file to write (JSON)")
     parser.add_argument(
-        "--stage", choices=STAGES, default="full",
+        "--stage",
+        choices=STAGES,
+        default="full",
         help="full = RRT then SQP optimization; rrt = stage 1 only (default full)",
-    )  # fmt: skip
+    )
     parser.add_argument(
-        "--optimizer", choices=MODES, default=SQPSettings().mode,
+        "--optimizer",
+        choices=MODES,
+        default=SQPSettings().mode,
         help="optimize all ribbons in one problem, "
         "or one at a time with the others fixed (default simultaneous)",
-    )  # fmt: skip
+    )
     parser.add_argument(
-        "--qp-solver", choices=QP_SOLVERS, default=SQPSettings().qp_solver,
+        "--qp-solver",
+        choices=QP_SOLVERS,
+        default=SQPSettings().qp_solver,
         help="the SQP's QP solver: clarabel (interior point) or osqp (ADMM; the solver of "
         f"earlier versions; default {SQPSettings().qp_solver})",
-    )  # fmt: skip
+    )
     parser.add_argument(
-        "--init", choices=INITS, default="rrt",
+        "--init",
+        choices=INITS,
+        default="rrt",
         help="start the optimizer from the RRT ribbons or from straight lines "
         "along the start tangents (the paper's Fig. 6b; default rrt)",
-    )  # fmt: skip
+    )
     add_rrt_arguments(parser)
     parser.add_argument(
-        "--starts", type=int, default=1, metavar="K",
+        "--starts",
+        type=int,
+        default=1,
+        metavar="K",
         help="independent RRT + SQP pipelines (start k: seed SEED+k, the planning order "
         "cycled); the best verified plan is kept and every start's objective recorded "
         "(default 1)",
-    )  # fmt: skip
+    )
     parser.add_argument(
-        "--workers", type=int, default=None, metavar="N",
+        "--workers",
+        type=int,
+        default=None,
+        metavar="N",
         help="processes running the starts on this machine (default: every core; 1: in this "
         "process); the plan does not depend on it",
-    )  # fmt: skip
+    )
     parser.add_argument(
-        "--scheduler", default=None, metavar="ADDRESS",
+        "--scheduler",
+        default=None,
+        metavar="ADDRESS",
         help="run the starts on the Dask cluster of this scheduler (e.g. tcp://host:8786; "
         "needs ribbonplan[dask]) instead of local processes",
-    )  # fmt: skip
+    )
     quiet_argument(parser)
 
 
@@ -83,32 +99,47 @@ def add_rrt_arguments(parser: argparse.ArgumentParser) -> None:
     """The RRT's options: seed, time limit and its clock, iterations, order, attempts."""
     defaults = RRTSettings()
     parser.add_argument(
-        "--seed", type=int, default=defaults.seed,
+        "--seed",
+        type=int,
+        default=defaults.seed,
         help=f"random seed; the same seed gives the same plan (default {defaults.seed})",
-    )  # fmt: skip
+    )
     parser.add_argument(
-        "--time-limit", type=float, default=defaults.time_limit, metavar="S",
+        "--time-limit",
+        type=float,
+        default=defaults.time_limit,
+        metavar="S",
         help=f"RRT time budget per ribbon in seconds (default {defaults.time_limit:g})",
-    )  # fmt: skip
+    )
     parser.add_argument(
-        "--clock", choices=tuple(CLOCKS), default=defaults.clock,
+        "--clock",
+        choices=tuple(CLOCKS),
+        default=defaults.clock,
         help="what --time-limit is measured on: wall (elapsed) or cpu (this process's CPU "
         f"time, which a loaded machine does not use up; default {defaults.clock})",
-    )  # fmt: skip
+    )
     parser.add_argument(
-        "--max-iterations", type=int, default=defaults.max_iterations, metavar="N",
+        "--max-iterations",
+        type=int,
+        default=defaults.max_iterations,
+        metavar="N",
         help=f"RRT iterations per ribbon (default {defaults.max_iterations})",
-    )  # fmt: skip
+    )
     parser.add_argument(
-        "--order", choices=ORDERS, default=defaults.order,
+        "--order",
+        choices=ORDERS,
+        default=defaults.order,
         help="order the ribbons are planned in: as given, or farthest/nearest from the entry "
         f"first (default {defaults.order})",
-    )  # fmt: skip
+    )
     parser.add_argument(
-        "--attempts", type=int, default=defaults.attempts, metavar="N",
+        "--attempts",
+        type=int,
+        default=defaults.attempts,
+        metavar="N",
         help="times the RRT may plan the sequence again, ribbons that failed after others "
         f"were solved first (prioritised re-planning; default {defaults.attempts})",
-    )  # fmt: skip
+    )
 
 
 def run(args: argparse.Namespace) -> int:
@@ -118,9 +149,13 @@ def run(args: argparse.Namespace) -> int:
     number_option("--time-limit", args.time_limit, "s")
     try:
         settings = RRTSettings(
-            seed=args.seed, time_limit=args.time_limit, clock=args.clock,
-            max_iterations=args.max_iterations, order=args.order, attempts=args.attempts,
-        )  # fmt: skip
+            seed=args.seed,
+            time_limit=args.time_limit,
+            clock=args.clock,
+            max_iterations=args.max_iterations,
+            order=args.order,
+            attempts=args.attempts,
+        )
     except ValueError as error:
         raise InputError("options", str(error)) from error
     optimizer = SQPSettings(mode=args.optimizer, qp_solver=args.qp_solver)
@@ -133,9 +168,14 @@ def run(args: argparse.Namespace) -> int:
     else:
         with planner_progress(console, enabled=show_progress) as (progress, on_stage):
             result = run_pipeline(
-                problem, stage=args.stage, init=args.init, rrt=settings, sqp=optimizer,
-                progress=progress, on_stage=on_stage,
-            )  # fmt: skip
+                problem,
+                stage=args.stage,
+                init=args.init,
+                rrt=settings,
+                sqp=optimizer,
+                progress=progress,
+                on_stage=on_stage,
+            )
         plan, lines = result.plan, result.stage_lines()  # verified by the pipeline
     write_and_summarise(plan, args.out, console)
     console.print("; ".join(lines), markup=False, highlight=False)
@@ -157,9 +197,16 @@ def _plan_starts(
         console.print(_start_line(outcome), markup=False, highlight=False)
 
     plan, outcomes = plan_starts(
-        problem, args.starts, stage=args.stage, init=args.init, rrt=settings, sqp=optimizer,
-        workers=args.workers, scheduler=args.scheduler, on_start=report,
-    )  # fmt: skip
+        problem,
+        args.starts,
+        stage=args.stage,
+        init=args.init,
+        rrt=settings,
+        sqp=optimizer,
+        workers=args.workers,
+        scheduler=args.scheduler,
+        on_start=report,
+    )
     chosen = outcomes[plan.extra["chosen_start"]]
     return plan, [f"kept start {chosen.index} of {len(outcomes)}: {_start_line(chosen)}"]
 

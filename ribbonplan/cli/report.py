@@ -148,7 +148,7 @@ def print_export_report(report: ExportReport, console: Console) -> None:
         SLICER_DIR,
         VIEW_HTML,
         VIEW_PNG,
-    )  # fmt: skip
+    )
 
     walls = report.walls
     for what, name in (

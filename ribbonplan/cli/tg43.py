@@ -30,13 +30,19 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     """``--source``, ``--along-away`` and ``--out`` (all required)."""
     parser.add_argument("--source", required=True, metavar="ID", help="source id, e.g. vs2000")
     parser.add_argument(
-        "--along-away", required=True, type=Path, metavar="IN.csv",
+        "--along-away",
+        required=True,
+        type=Path,
+        metavar="IN.csv",
         help="points: CSV with columns z_cm (along the axis, tip +z) and y_cm (away), in cm",
-    )  # fmt: skip
+    )
     parser.add_argument(
-        "--out", required=True, type=Path, metavar="OUT.csv",
+        "--out",
+        required=True,
+        type=Path,
+        metavar="OUT.csv",
         help=f"output CSV: z_cm, y_cm and {DOSE_COLUMN}",
-    )  # fmt: skip
+    )
 
 
 def run(args: argparse.Namespace) -> int:

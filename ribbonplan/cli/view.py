@@ -28,16 +28,19 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     """SCENARIO, PLAN, ``--channels``, ``--html`` and ``--png``."""
     scenario_arguments(parser, plan_file=True)
     parser.add_argument(
-        "--html", metavar="F",
+        "--html",
+        metavar="F",
         help="self-contained interactive page to write (default: PLAN with .html "
         "when neither --html nor --png is given)",
-    )  # fmt: skip
+    )
     parser.add_argument("--png", metavar="F", help="static picture to write")
     parser.add_argument(
-        "--dwells", type=Path, metavar="DWELLS.json",
+        "--dwells",
+        type=Path,
+        metavar="DWELLS.json",
         help="dwell times (ribbonplan/dwell-1, as `ribbonplan dose` writes them): the page also "
         "shows the 100%% and 150%% isodose surfaces",
-    )  # fmt: skip
+    )
 
 
 def run(args: argparse.Namespace) -> int:

@@ -95,9 +95,11 @@ def dose_options(problem: Problem, min_v100: float = 0.95) -> DoseOptions:
     """The dose options of the scenario's design block (``ribbonplan dose``'s otherwise)."""
     block = problem.scenario.design
     return DoseOptions(
-        source=block.source, prescription=block.prescription, air_kerma=block.air_kerma,
+        source=block.source,
+        prescription=block.prescription,
+        air_kerma=block.air_kerma,
         min_v100=min_v100,
-    )  # fmt: skip
+    )
 
 
 @dataclass(frozen=True)
@@ -163,9 +165,16 @@ def design(
     pool, outcomes = list(range(len(candidates))), []
     for index in range(ROUNDS):
         outcome = design_round(
-            problem, found, candidates, pool, kernel, dosing, rrt, STARTS,
+            problem,
+            found,
+            candidates,
+            pool,
+            kernel,
+            dosing,
+            rrt,
+            STARTS,
             (options.workers, options.scheduler),
-        )  # fmt: skip
+        )
         outcomes.append(outcome)
         say(f"round {index + 1}: {outcome.summary()}")
         pool = [k for k in pool if k not in outcome.unroutable]
@@ -191,8 +200,12 @@ def design_report(
     return {
         "candidates": [
             {
-                "index": k, "tumour": c.tumour, "depth": c.depth, "dwell_length": c.dwell_length,
-                "lines": c.lines, "start": [float(v) for v in c.start[:3, 3]],
+                "index": k,
+                "tumour": c.tumour,
+                "depth": c.depth,
+                "dwell_length": c.dwell_length,
+                "lines": c.lines,
+                "start": [float(v) for v in c.start[:3, 3]],
                 "tangent": [float(v) for v in c.start[:3, 0]],
                 "binormal": [float(v) for v in c.start[:3, 2]],
             }
@@ -204,4 +217,4 @@ def design_report(
         "its loaded lines as the ribbon's channels; pushed_out: the candidates that would "
         "come too close to it; not_routed: ribbons no start of the RRT + SQP planned; "
         "unloaded: ribbons the final dose gave no time",
-    }  # fmt: skip
+    }

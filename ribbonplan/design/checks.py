@@ -20,8 +20,10 @@ def check_design(problem: Problem) -> None:
     """
     block = problem.scenario.design
     if block is None:
-        raise InputError("design", "the scenario has no design block (its ribbons are planned "
-                                   "with ribbonplan plan)")  # fmt: skip
+        raise InputError(
+            "design",
+            "the scenario has no design block (its ribbons are planned with ribbonplan plan)",
+        )
     if not problem.tumors:
         raise InputError("tumors", "a design needs at least one tumour to place dwell groups for")
     try:

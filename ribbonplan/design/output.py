@@ -41,8 +41,12 @@ def write_design(source: Problem, result: DesignResult, out_dir: Path | str) -> 
         (staging / names[0]).write_text(text, encoding="utf-8")
         write_plan(result.plan, staging / names[1])
         write_dose_folder(
-            result.problem, result.plan, dose.dwells, dose.to_dict(), dose.dvh_samples(),
+            result.problem,
+            result.plan,
+            dose.dwells,
+            dose.to_dict(),
+            dose.dvh_samples(),
             staging / DOSE,
-        )  # fmt: skip
+        )
         (staging / REPORT).write_text(json.dumps(result.report, indent=1) + "\n", "utf-8")
     return [out_dir / name.rstrip("/") for name in names]

@@ -45,8 +45,7 @@ def designed_document(problem: Problem, specs: Sequence[RibbonSpec]) -> dict[str
 def designed_problem(problem: Problem, specs: Sequence[RibbonSpec]) -> Problem:
     """The designed scenario, validated and built like any scenario (mesh paths still those
     of the input's file)."""
-    return build_problem(Scenario.model_validate(designed_document(problem, specs)),
-                         problem.source)  # fmt: skip
+    return build_problem(Scenario.model_validate(designed_document(problem, specs)), problem.source)
 
 
 def without_ribbons(problem: Problem, names: set[str]) -> Problem:

@@ -101,13 +101,19 @@ def solve(
 ) -> np.ndarray:
     """(M,) the LP's dwell times (s) with only the dwells ``chosen`` (indices) offered; the
     others get none."""
-    sub = DwellKernel(kernel.source, lines.positions[chosen], lines.directions[chosen],
-                      kernel.air_kerma)  # fmt: skip
+    sub = DwellKernel(
+        kernel.source, lines.positions[chosen], lines.directions[chosen], kernel.air_kerma
+    )
     penalties, caps = lp_terms(found, options.prescription, options.weights, False)
     result = optimize_dwell_times(
-        sub, penalties, options.prescription, options.weights, caps, lines.pairs(chosen),
+        sub,
+        penalties,
+        options.prescription,
+        options.weights,
+        caps,
+        lines.pairs(chosen),
         options.min_dwell_time,
-    )  # fmt: skip
+    )
     times = np.zeros(len(lines.positions))
     times[chosen] = result.times
     return times
@@ -140,11 +146,15 @@ def choose_groups(
         groups.append(group)
         before = dict(pool)
         pool = _narrowed(problem, candidates, group, pool, least)
-        log.append({
-            "candidate": best, "time": float(per[best]), "channels": group.channels,
-            "pushed_out": sorted(set(before) - set(pool)),
-            "narrowed": sorted(k for k in pool if pool[k] != before[k]),
-        })  # fmt: skip
+        log.append(
+            {
+                "candidate": best,
+                "time": float(per[best]),
+                "channels": group.channels,
+                "pushed_out": sorted(set(before) - set(pool)),
+                "narrowed": sorted(k for k in pool if pool[k] != before[k]),
+            }
+        )
     return groups, log
 
 

@@ -37,9 +37,12 @@ def grid_axes(bounds: ArrayLike, spacing: float, field: str = "coverage.grid") -
     low = np.floor(box[0] / spacing) * spacing
     sizes = np.floor((box[1] - low) / spacing + 1e-9) + 1
     check_work(
-        "grid_points", float(np.prod(sizes)), field,
-        f"points of the dose grid at {spacing:g} mm", f"a coarser {field}",
-    )  # fmt: skip
+        "grid_points",
+        float(np.prod(sizes)),
+        field,
+        f"points of the dose grid at {spacing:g} mm",
+        f"a coarser {field}",
+    )
     count = sizes.astype(int)
     return [low[a] + spacing * np.arange(count[a]) for a in range(3)]
 
@@ -85,9 +88,12 @@ def plan_dose_grid(problem: Problem, dwells: DwellPlan, spacing: float | None = 
     field = "coverage.grid" if spacing is None else "dose grid spacing"
     spacing = problem.coverage_grid if spacing is None else spacing
     active = DwellPlan(
-        dwells.scenario, dwells.source, dwells.air_kerma_strength, dwells.prescription,
+        dwells.scenario,
+        dwells.source,
+        dwells.air_kerma_strength,
+        dwells.prescription,
         tuple(d for d in dwells.dwells if d.time > 0),
-    )  # fmt: skip
+    )
     bounds = structure_bounds(problem) + np.array([[-spacing], [spacing]])
     axes = grid_axes(bounds, spacing, field)
     points = grid_points(axes)

@@ -61,9 +61,12 @@ def tumour_points(problem: Problem) -> np.ndarray:
     spacing = problem.coverage_grid
     boxes = sum(_GridBox.around(t.mesh.bounds, spacing).size for t in problem.tumors)
     check_work(
-        "grid_points", boxes, "coverage.grid",
-        f"grid points in the tumours' bounding boxes at {spacing:g} mm", "a coarser coverage.grid",
-    )  # fmt: skip
+        "grid_points",
+        boxes,
+        "coverage.grid",
+        f"grid points in the tumours' bounding boxes at {spacing:g} mm",
+        "a coarser coverage.grid",
+    )
     runs = [_tumour_runs(tumour.mesh, spacing) for tumour in problem.tumors]
     if not runs:
         return np.zeros((0, 3))

@@ -41,8 +41,9 @@ from ribbonplan.problem import Problem
 from ribbonplan.schema import Printing
 from ribbonplan.status import SOLVED
 
+from .engraving import engrave_labels
 from .entry_map import write_entry_map
-from .labels import LabelLayout, engrave_labels, layout_labels
+from .labels import LabelLayout, layout_labels
 from .slicer import write_markups
 from .stl import (
     check_lumen,
@@ -238,20 +239,33 @@ class _Solids:
 
 #: Every entry ``export`` writes into its folder (a trailing ``/``: a folder).
 OUTPUT_NAMES = (
-    IMPLANT_STL, CHANNELS_STL, RIBBONS_STL, CHANNELS_CSV, VIEW_HTML, VIEW_PNG, ENTRY_MAP_SVG,
-    ENTRY_MAP_PNG, f"{SLICER_DIR}/",
-)  # fmt: skip
+    IMPLANT_STL,
+    CHANNELS_STL,
+    RIBBONS_STL,
+    CHANNELS_CSV,
+    VIEW_HTML,
+    VIEW_PNG,
+    ENTRY_MAP_SVG,
+    ENTRY_MAP_PNG,
+    f"{SLICER_DIR}/",
+)
 
 
 def _write_outputs(
-    problem: Problem, plan: Plan, channels: list[Channel], solids: _Solids, lumen: float,
-    transfer_tube: float, staging: Path,
-) -> list[str]:  # fmt: skip
+    problem: Problem,
+    plan: Plan,
+    channels: list[Channel],
+    solids: _Solids,
+    lumen: float,
+    transfer_tube: float,
+    staging: Path,
+) -> list[str]:
     """Write every output into ``staging``; their paths relative to it."""
     for mesh, name in (
-        (solids.engraved, IMPLANT_STL), (solids.lumen_mesh, CHANNELS_STL),
+        (solids.engraved, IMPLANT_STL),
+        (solids.lumen_mesh, CHANNELS_STL),
         (solids.ribbons, RIBBONS_STL),
-    ):  # fmt: skip
+    ):
         write_stl(mesh, staging / name)
     colours = {view.name: colour_rgb(view.colour) for view in solids.views}
     slicer = write_markups(channels, colours, staging / SLICER_DIR)
@@ -259,8 +273,13 @@ def _write_outputs(
     write_html(problem, plan, staging / VIEW_HTML, solids.views)
     write_png(problem, plan, staging / VIEW_PNG, solids.views)
     write_entry_map(
-        channels, problem.entry, staging / ENTRY_MAP_SVG, staging / ENTRY_MAP_PNG, lumen,
-        solids.layout, title=f"{problem.name}: entry face",
-    )  # fmt: skip
+        channels,
+        problem.entry,
+        staging / ENTRY_MAP_SVG,
+        staging / ENTRY_MAP_PNG,
+        lumen,
+        solids.layout,
+        title=f"{problem.name}: entry face",
+    )
     files = [name for name in OUTPUT_NAMES if not name.endswith("/")]
     return [*files, *(f"{SLICER_DIR}/{p.name}" for p in slicer)]

@@ -3,8 +3,8 @@
 Each channel's number (:attr:`.channels.Channel.number`) is engraved beside its hole, followed
 by a dot at its foot (so ``12`` is not read upside down as ``21``, nor ``6`` as ``9``), and an
 L-shaped mark (:class:`Mark`) shows the entry region's in-plane axes. Digits are seven-segment
-glyphs of rectangular strokes (no font file), united in 2D (manifold3d ``CrossSection``),
-extruded once and subtracted from the implant in one boolean.
+glyphs of rectangular strokes (no font file); :mod:`.engraving` unites them in 2D (manifold3d
+``CrossSection``), extrudes them once and subtracts them from the implant in one boolean.
 
 **Plane coordinates** on the face are ``(a, b) = ((p - center) . u, (p - center) . v)`` (mm),
 ``u``, ``v`` the entry region's axes: as ``u x v = normal`` points out of the implant, ``a`` runs
@@ -30,19 +30,15 @@ centre as it fits (1 mm grid), :data:`MARK_CLEARANCE` from every hole and label.
 
 from __future__ import annotations
 
-import functools
 import logging
 import math
 from dataclasses import dataclass
 
-import manifold3d
 import numpy as np
-import trimesh
 
 from ribbonplan.channels import Channel
 from ribbonplan.errors import InputError
 from ribbonplan.geometry.entry import EntryRegion
-from ribbonplan.geometry.shapes import from_manifold, to_manifold
 
 from .stl import corner_radius
 
@@ -70,10 +66,6 @@ CHARACTER_GAP = 0.4
 #: removal and light sanding (which take off 0.1 mm or so) and can hold wiped-in ink, yet
 #: shallow enough (aspect 1.25) for the support to wash out of it.
 ENGRAVING_DEPTH = 0.5
-
-#: How far (mm) the engraving's cutter reaches out past the entry face, so that no face of the
-#: boolean lies in the face itself.
-OVERSHOOT = 0.5
 
 #: Least wall (mm) between a number's box and its own hole: 1.5 FDM extrusions, a sturdy rim.
 HOLE_GAP = 0.6
@@ -112,9 +104,17 @@ _SLACK = 1e-9
 #: e lower left, f upper left, g middle; the one is a centred bar (i) with a flag (j) at its
 #: top left instead of the usual right-hand pair, so that ``11`` is not read as ``| |``.
 SEGMENTS = {
-    "0": "abcdef", "1": "ij", "2": "abdeg", "3": "abcdg", "4": "bcfg",
-    "5": "acdfg", "6": "acdefg", "7": "abc", "8": "abcdefg", "9": "abcdfg",
-}  # fmt: skip
+    "0": "abcdef",
+    "1": "ij",
+    "2": "abdeg",
+    "3": "abcdg",
+    "4": "bcfg",
+    "5": "acdfg",
+    "6": "acdefg",
+    "7": "abc",
+    "8": "abcdefg",
+    "9": "abcdfg",
+}
 
 
 @dataclass(frozen=True)
@@ -211,10 +211,16 @@ def _segment(name: str, x: float) -> np.ndarray:
     w, h, s = CHARACTER_WIDTH, CHARACTER_HEIGHT, STROKE
     low, high = h / 2 - s / 2, h / 2 + s / 2
     boxes = {
-        "a": (0, h - s, w, h), "b": (w - s, low, w, h), "c": (w - s, 0, w, high),
-        "d": (0, 0, w, s), "e": (0, 0, s, high), "f": (0, low, s, h), "g": (0, low, w, high),
-        "i": (w / 2 - s / 2, 0, w / 2 + s / 2, h), "j": (0, h - s, w / 2, h),
-    }  # fmt: skip
+        "a": (0, h - s, w, h),
+        "b": (w - s, low, w, h),
+        "c": (w - s, 0, w, high),
+        "d": (0, 0, w, s),
+        "e": (0, 0, s, high),
+        "f": (0, low, s, h),
+        "g": (0, low, w, high),
+        "i": (w / 2 - s / 2, 0, w / 2 + s / 2, h),
+        "j": (0, h - s, w / 2, h),
+    }
     x0, y0, x1, y1 = boxes[name]
     return _rectangle(x + x0, y0, x + x1, y1)
 
@@ -502,92 +508,11 @@ def layout_labels(
     for warning in warnings:
         log.warning("%s", warning)
     return LabelLayout(
-        tuple(labels), mark, holes.centers, holes.radii, lumen_radius, tuple(omitted),
+        tuple(labels),
+        mark,
+        holes.centers,
+        holes.radii,
+        lumen_radius,
+        tuple(omitted),
         tuple(warnings),
-    )  # fmt: skip
-
-
-# --- engraving ------------------------------------------------------------------------------
-
-
-@functools.cache
-def _glyph_section(text: str) -> manifold3d.CrossSection:
-    """The strokes of ``text`` united in text coordinates, where the glyphs' coincident edges
-    are exact (united after a rotation they would leave slivers 1e-8 mm wide)."""
-    return manifold3d.CrossSection(list(glyph_strokes(text)), manifold3d.FillRule.Positive)
-
-
-def engraving_section(layout: LabelLayout) -> manifold3d.CrossSection:
-    """Every stroke of the numbers and the mark united in 2D (plane coordinates, mm); its
-    ``area()`` (mm^2) times :data:`ENGRAVING_DEPTH` is the engraved volume."""
-    sections = [
-        _glyph_section(label.text).transform(
-            text_transform(label.text, label.center, label.direction)
-        )
-        for label in layout.labels
-    ]
-    if layout.mark is not None:
-        local = [part - layout.mark.corner for part in layout.mark.parts]
-        mark = manifold3d.CrossSection(local, manifold3d.FillRule.Positive)
-        sections.append(mark.translate(tuple(layout.mark.corner)))
-    if not sections:
-        return manifold3d.CrossSection()
-    return manifold3d.CrossSection.compose(sections).simplify(1e-6)
-
-
-def engraving_solid(
-    layout: LabelLayout, entry: EntryRegion, section: manifold3d.CrossSection | None = None
-) -> manifold3d.Manifold:
-    """The cutter: the united strokes (``section``, :func:`engraving_section` of ``layout``
-    when None) extruded from :data:`ENGRAVING_DEPTH` below the entry plane to
-    :data:`OVERSHOOT` above it, in scenario coordinates (mm)."""
-    section = engraving_section(layout) if section is None else section
-    if section.is_empty():
-        return manifold3d.Manifold()
-    prism = manifold3d.Manifold.extrude(section, ENGRAVING_DEPTH + OVERSHOOT)
-    offset = np.asarray(entry.center) - ENGRAVING_DEPTH * np.asarray(entry.normal)
-    matrix = np.column_stack([entry.u, entry.v, entry.normal, offset])  # (3, 4), det +1
-    return prism.transform(matrix)
-
-
-def engrave_labels(
-    printed: trimesh.Trimesh | manifold3d.Manifold,
-    channels: list[Channel],
-    entry: EntryRegion,
-    lumen: float,
-    layout: LabelLayout | None = None,
-    strict: bool = False,
-) -> trimesh.Trimesh:
-    """The printed implant (mm) with every channel's number and the orientation mark engraved
-    :data:`ENGRAVING_DEPTH` deep into the entry face, in one boolean.
-
-    Args:
-        printed: the implant with its channels (watertight).
-        channels: the exported channels (their numbers are engraved).
-        entry: the entry region.
-        lumen: the lumen diameter D (mm).
-        layout: the placement to engrave; :func:`layout_labels` of the above when None.
-        strict: passed to :func:`layout_labels` when it is called here.
-
-    Raises:
-        InputError: with ``strict``, see :func:`layout_labels`.
-        RuntimeError: if the result is not one watertight volume, or the volume removed is not
-            the engraving's area times its depth (an engraving left the material: a bug or an
-            entry face that is not flush with the entry plane).
-    """
-    if layout is None:
-        layout = layout_labels(channels, entry, lumen, strict=strict)
-    solid = to_manifold(printed) if isinstance(printed, trimesh.Trimesh) else printed
-    section = engraving_section(layout)
-    before = float(solid.volume())
-    result = from_manifold(solid - engraving_solid(layout, entry, section))
-    if not (result.is_watertight and result.is_volume):
-        raise RuntimeError("the implant with its engraved labels is not a watertight volume")
-    expected = float(section.area()) * ENGRAVING_DEPTH
-    removed = before - float(result.volume)
-    if abs(removed - expected) > 0.01 * expected + 1e-3:
-        raise RuntimeError(
-            f"the engraving removed {removed:.3f} mm^3 instead of {expected:.3f} mm^3: "
-            "a label cuts into a lumen or runs off the implant"
-        )
-    return result
+    )

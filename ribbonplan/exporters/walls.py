@@ -107,8 +107,9 @@ def measure_walls(
     outside = _to_outside(problem, everything, owners, names, radius)
     thinnest = min(between, key=lambda w: w.thickness, default=None)
     least_outside = min(outside, key=lambda w: w.thickness, default=None)
-    thin = sorted([*between, *(w for w in outside if w.thickness < window)],
-                  key=lambda w: w.thickness)  # fmt: skip
+    thin = sorted(
+        [*between, *(w for w in outside if w.thickness < window)], key=lambda w: w.thickness
+    )
     return Walls(
         between_lumens=math.inf if thinnest is None else thinnest.thickness,
         between_where="-" if thinnest is None else _short(thinnest, channels),

@@ -37,18 +37,11 @@ __all__ = [
 
 # Fixed triangulation of the hexahedron [rect0 c0..c3, rect1 c0..c3]: two triangles per quad.
 # It only gives coal a vertex adjacency; for 8 vertices coal's support function scans all
-# vertices, so GJK/EPA see the true convex hull even when the hexahedron is twisted.
-HEX_TRIANGLES = np.array(
-    [
-        [0, 2, 1], [0, 3, 2],  # rect0
-        [4, 5, 6], [4, 6, 7],  # rect1
-        [0, 1, 5], [0, 5, 4],
-        [1, 2, 6], [1, 6, 5],
-        [2, 3, 7], [2, 7, 6],
-        [3, 0, 4], [3, 4, 7],
-    ],
-    dtype=np.int64,
-)  # fmt: skip
+# vertices, so GJK/EPA see the true convex hull even when the hexahedron is twisted. Each
+# triangle is a string of three vertex indices: the two rectangles (0-3, 4-7), then the sides.
+HEX_TRIANGLES = np.fromiter(
+    map(int, "021 032 456 467 015 054 126 165 237 276 304 347".replace(" ", "")), np.int64
+).reshape(-1, 3)
 
 _IDENTITY = coal.Transform3s()
 _MIN_CHUNK = 64  # candidate pairs per coal batch in min_distance_between

@@ -180,9 +180,7 @@ def import_study(folder: Path | str, out_dir: Path | str, request: Request, name
     out_dir = Path(out_dir)
     with staged_directory(out_dir) as staging:
         shapes, implant = _shapes(path, rtstruct, grid, request, staging)
-        entry = flat_entry(implant) if request.entry == "auto" else disk_entry(
-            request.entry
-        )  # fmt: skip
+        entry = flat_entry(implant) if request.entry == "auto" else disk_entry(request.entry)
         document = _document(name, shapes, entry, request)
         scenario = staging / f"{name}.yaml"
         scenario.write_text(yaml.safe_dump(document, sort_keys=False), encoding="utf-8")

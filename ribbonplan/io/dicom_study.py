@@ -121,9 +121,12 @@ def _grid(images: list[tuple[Path, pydicom.Dataset]]) -> CTGrid:
         )
     spacing = [float(v) for v in first.PixelSpacing]  # (row spacing, column spacing)
     check_work(
-        "grid_points", float(first.Columns) * float(first.Rows) * len(ordered), "DICOM_DIR",
-        "CT voxels", "a coarser CT",
-    )  # fmt: skip
+        "grid_points",
+        float(first.Columns) * float(first.Rows) * len(ordered),
+        "DICOM_DIR",
+        "CT voxels",
+        "a coarser CT",
+    )
     corner = position[ordered[0][0]]
     step_lps = row * spacing[1] + column * spacing[0]
     flip = np.array([-1.0, -1.0, 1.0])  # LPS <-> RAS

@@ -198,12 +198,18 @@ def export_dicom(
     size = _write(datasets, Path(out_dir))
     setup = rtplan.ApplicationSetupSequence[0]
     return DicomReport(
-        Path(out_dir), tuple(Path(out_dir) / name for name in datasets), volume.shape,
-        len(rois), sum(len(item.ContourSequence) for item in structures.ROIContourSequence),
-        len(channels), sum(len(c.BrachyControlPointSequence) for c in setup.ChannelSequence),
-        dwells is not None, time.perf_counter() - started, size,
+        Path(out_dir),
+        tuple(Path(out_dir) / name for name in datasets),
+        volume.shape,
+        len(rois),
+        sum(len(item.ContourSequence) for item in structures.ROIContourSequence),
+        len(channels),
+        sum(len(c.BrachyControlPointSequence) for c in setup.ChannelSequence),
+        dwells is not None,
+        time.perf_counter() - started,
+        size,
         tuple(r.name for r in plan.ribbons if r.status != SOLVED),
-    )  # fmt: skip
+    )
 
 
 def _ct(rois: list[Roi], options: DicomOptions, study: Study) -> tuple[CTVolume, list[Dataset]]:

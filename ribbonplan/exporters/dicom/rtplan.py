@@ -99,12 +99,16 @@ class SourceFacts:
         """The facts of the shipped source ``source_id`` with S_K in U on ``reference``."""
         source = load_source(source_id)
         return cls(
-            id=source_id, name=source.name, manufacturer=source.manufacturer,
-            isotope=source.isotope, half_life_days=source.half_life_days,
+            id=source_id,
+            name=source.name,
+            manufacturer=source.manufacturer,
+            isotope=source.isotope,
+            half_life_days=source.half_life_days,
             active_length_mm=10.0 * source.active_length_cm,
-            air_kerma_strength=float(air_kerma_strength), reference=reference,
+            air_kerma_strength=float(air_kerma_strength),
+            reference=reference,
             tip_offset_mm=source.tip_offset_mm,
-        )  # fmt: skip
+        )
 
     @classmethod
     def of_plan(cls, dwells: DwellPlan, today: str) -> SourceFacts:

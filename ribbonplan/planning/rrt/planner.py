@@ -181,9 +181,14 @@ def plan_rrt(
     best: tuple[dict[int, _Planned], tuple[int, ...]] | None = None
     for number in range(settings.attempts):
         attempt = Attempt(
-            problem, settings, step_length, PieceChecker(problem, distance), Footprints(),
-            progress, number,
-        )  # fmt: skip
+            problem,
+            settings,
+            step_length,
+            PieceChecker(problem, distance),
+            Footprints(),
+            progress,
+            number,
+        )
         dwells = np.stack([dwell_vertices(spec) for spec in problem.ribbons])
         attempt.checker.fixed.add(dwells, 0.0, np.arange(len(problem.ribbons)))
         results = _plan_sequence(attempt, order, final=number == settings.attempts - 1)

@@ -138,9 +138,14 @@ class ControlSampler:
     ) -> np.ndarray:
         """``count`` steps (K, 3) as :func:`sample_controls` (mm, rad, rad)."""
         return _controls(
-            self.draws.take(count), self.step_length, self.limits, curvature_left,
-            torsion_left, twist_to_target, self.settings,
-        )  # fmt: skip
+            self.draws.take(count),
+            self.step_length,
+            self.limits,
+            curvature_left,
+            torsion_left,
+            twist_to_target,
+            self.settings,
+        )
 
 
 def twist_towards(
@@ -192,8 +197,11 @@ def arc_point(
     if side <= 1e-12 * math.sqrt(squared):
         if along < 0:
             return None
-        return point if along <= length else np.array([p0 + length * t0, p1 + length * t1,
-                                                        p2 + length * t2])  # fmt: skip
+        return (
+            point
+            if along <= length
+            else np.array([p0 + length * t0, p1 + length * t1, p2 + length * t2])
+        )
     curvature = 2.0 * side / squared
     if curvature > max_curvature:
         return None

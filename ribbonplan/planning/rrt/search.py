@@ -225,16 +225,21 @@ class RibbonSearch:
         torsion = limits.max_total_torsion - tree.torsion[deepest]
         ahead = self._ahead(tree.poses[deepest][None])
         blocker = self.attempt.checker.blocker(ahead, np.zeros(1), self.index)
-        straight = "" if blocker is None else (
-            f"; {self.settings.lookahead:g} mm straight on from there it would come closer "
-            f"than the clearance to {blocker}"
-        )  # fmt: skip
+        straight = (
+            ""
+            if blocker is None
+            else (
+                f"; {self.settings.lookahead:g} mm straight on from there it would come closer "
+                f"than the clearance to {blocker}"
+            )
+        )
         return (
             f"it came closest to the entry plane ({-offsets[deepest]:.1f} mm from it) at "
             f"({x:.1f}, {y:.1f}, {z:.1f}) mm, with {curvature:.2f} rad of total curvature and "
-            f"{torsion:.2f} rad of total torsion left" + straight
+            f"{torsion:.2f} rad of total torsion left"
+            + straight
             + self._gap_ahead(positions[deepest])
-        )  # fmt: skip
+        )
 
     def _gap_ahead(self, position: np.ndarray) -> str:
         """The narrow gap nearest to ``position`` (3,) in mm, if it is within twice
@@ -315,10 +320,13 @@ class RibbonSearch:
             return None
         i = int(self.passage_rng.integers(len(passages)))
         return PassageLine(
-            passages.centers[i], passages.gaps[i], passages.throughs[i],
-            -self.settings.passage_lead, float(passages.walls[i]) + self.attempt.step_length,
+            passages.centers[i],
+            passages.gaps[i],
+            passages.throughs[i],
+            -self.settings.passage_lead,
+            float(passages.walls[i]) + self.attempt.step_length,
             self.settings.passage_lookahead,
-        )  # fmt: skip
+        )
 
     def _blocked(self, points: np.ndarray) -> np.ndarray:
         """(n,) whether points (n, 3) in mm lie outside the free implant volume."""

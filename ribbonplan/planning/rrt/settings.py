@@ -167,8 +167,10 @@ class RRTSettings:
             if not ok(value):
                 raise ValueError(f"{field.name} {must}, got {value!r}")
         if self.first_batch_size > self.batch_size:
-            raise ValueError(f"first_batch_size must be at most batch_size {self.batch_size}, "
-                             f"got {self.first_batch_size!r}")  # fmt: skip
+            raise ValueError(
+                f"first_batch_size must be at most batch_size {self.batch_size}, "
+                f"got {self.first_batch_size!r}"
+            )
         if self.prefilter_min_nodes < self.prefilter_neighbours:
             raise ValueError(
                 f"prefilter_min_nodes must be at least prefilter_neighbours "
@@ -217,8 +219,10 @@ _RULES: dict[str, tuple[Callable[[object], bool], str]] = {
     "max_iterations": (_int_at_least(1), "must be an int >= 1"),
     "controls_per_extension": (_int_at_least(1), "must be an int >= 1"),
     "goal_bias": (_fraction, "must be a fraction in [0, 1]"),
-    "step_length": (lambda value: value is None or _positive(finite=True)(value),
-                    "must be None or a finite length in mm > 0"),
+    "step_length": (
+        lambda value: value is None or _positive(finite=True)(value),
+        "must be None or a finite length in mm > 0",
+    ),
     "order": (lambda value: value in ORDERS, f"must be one of {', '.join(ORDERS)}"),
     "attempts": (_int_at_least(1), "must be an int >= 1"),
     "blocked_iterations": (_int_at_least(1), "must be an int >= 1"),
@@ -249,4 +253,4 @@ _RULES: dict[str, tuple[Callable[[object], bool], str]] = {
     "passage_points": (_int_at_least(1), "must be an int >= 1"),
     "passage_lead": (_positive(finite=True), "must be a finite length in mm > 0"),
     "passage_lookahead": (_positive(finite=True), "must be a finite length in mm > 0"),
-}  # fmt: skip
+}

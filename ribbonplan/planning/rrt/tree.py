@@ -101,8 +101,17 @@ def twist_lead(
 
 # ----------------------------------------------------------------------------- the tree
 
-_TREE_ARRAYS = ("poses", "axes", "dots", "norms", "parent", "steps", "curvature", "torsion",
-                "domain")  # fmt: skip
+_TREE_ARRAYS = (
+    "poses",
+    "axes",
+    "dots",
+    "norms",
+    "parent",
+    "steps",
+    "curvature",
+    "torsion",
+    "domain",
+)
 
 
 class SearchTree:

@@ -194,13 +194,17 @@ def entry_fraction(poses: np.ndarray, steps: np.ndarray, entry: EntryRegion) -> 
         with np.errstate(divide="ignore", invalid="ignore"):
             newton = fraction - offset / slope
         inside = (newton > low) & (newton < high) & np.isfinite(newton)
-        fraction = np.where(np.abs(offset) <= ENTRY_PLANE_TOLERANCE, fraction,
-                            np.where(inside, newton, 0.5 * (low + high)))  # fmt: skip
+        fraction = np.where(
+            np.abs(offset) <= ENTRY_PLANE_TOLERANCE,
+            fraction,
+            np.where(inside, newton, 0.5 * (low + high)),
+        )
     return fraction
 
 
-def entry_ok(pose: np.ndarray, width: float, thickness: float, entry: EntryRegion,
-             margin: float) -> bool:  # fmt: skip
+def entry_ok(
+    pose: np.ndarray, width: float, thickness: float, entry: EntryRegion, margin: float
+) -> bool:
     """Whether a last pose (4, 4) on the entry plane obeys the entry rule (FORMATS rule 8).
 
     Its cross-section's corners, projected on the plane, lie at least ``margin`` mm inside the
@@ -378,8 +382,9 @@ class PieceChecker:
         self._request.enable_signed_distance = True
         self._result = coal.DistanceResult()
 
-    def _distance(self, geometry: coal.CollisionGeometry, transform: coal.Transform3s,
-                  convex: coal.Convex) -> float:  # fmt: skip
+    def _distance(
+        self, geometry: coal.CollisionGeometry, transform: coal.Transform3s, convex: coal.Convex
+    ) -> float:
         self.coal_calls += 1
         self._result.clear()
         return coal.distance(geometry, transform, convex, _IDENTITY, self._request, self._result)
@@ -517,12 +522,16 @@ class PieceChecker:
         wall = self.wall
         solids = self.obstacles
         items = (
-            [(solids[o].geometry, solids[o].transform, need[i])
-             for i, o in zip(obstacle_piece.tolist(), obstacle.tolist(), strict=True)]
-            + [(others.pieces.convexes[j], _IDENTITY, need[i] + others.errors[j])
-               for i, j in zip(fixed_piece.tolist(), fixed.tolist(), strict=True)]
+            [
+                (solids[o].geometry, solids[o].transform, need[i])
+                for i, o in zip(obstacle_piece.tolist(), obstacle.tolist(), strict=True)
+            ]
+            + [
+                (others.pieces.convexes[j], _IDENTITY, need[i] + others.errors[j])
+                for i, j in zip(fixed_piece.tolist(), fixed.tolist(), strict=True)
+            ]
             + [(wall.geometry, wall.transform, need[i]) for i in wall_piece.tolist()]
-        )  # fmt: skip
+        )
         order = np.argsort(pieces, kind="stable").tolist()
         return [(int(pieces[k]), *items[k]) for k in order]
 

@@ -138,12 +138,8 @@ def land_on_entry(
         return steps
     unit = step_transform(np.column_stack([np.ones(len(steps)), steps[:, 1:]]))[:, :3, 3]
     slope = np.einsum("tij,tj->ti", poses[:-1, :3, :3], unit) @ entry.normal  # (T,)
-    s, k, w = steps.T
-    low = np.maximum.reduce([np.full_like(s, min_step), np.abs(k) / limits.max_curvature,
-                             np.abs(w) / limits.max_torsion]) - s  # fmt: skip
-    high = limits.max_step - s
-    low = np.minimum(low, 0.0)
-    high = np.maximum(high, 0.0)
+    s = steps[:, 0]
+    low, high = _length_changes(steps, limits, min_step)
 
     def change(lam: float) -> np.ndarray:
         return np.clip(lam * slope, low, high)
@@ -163,6 +159,23 @@ def land_on_entry(
     landed = steps.copy()
     landed[:, 0] = s + change(mid)
     return landed
+
+
+def _length_changes(
+    steps: np.ndarray, limits: Limits, min_step: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """(T,) the least and (T,) the greatest change (mm) of each step's length that keeps
+    ``max(min_step, |k| / max_curvature, |w| / max_torsion) <= s <= max_step`` (never
+    asking a step already past a bound to move further past it)."""
+    s, k, w = steps.T
+    least = np.maximum.reduce(
+        [
+            np.full_like(s, min_step),
+            np.abs(k) / limits.max_curvature,
+            np.abs(w) / limits.max_torsion,
+        ]
+    )
+    return np.minimum(least - s, 0.0), np.maximum(limits.max_step - s, 0.0)
 
 
 def clip_and_land(

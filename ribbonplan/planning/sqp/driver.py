@@ -104,10 +104,12 @@ class _Driver:
                 poses.append(ribbon.poses)
                 steps.append(ribbon.steps)
         layout = Layout([len(s) for s in steps], [r in active for r in range(len(steps))])
-        terms = CostAndConstraints(self.problem, layout, self.world, self.world.distance,
-                                   self.settings)  # fmt: skip
-        run = Run.start(terms, Iterate(tuple(poses), tuple(steps)), label, self.started,
-                        self.settings)  # fmt: skip
+        terms = CostAndConstraints(
+            self.problem, layout, self.world, self.world.distance, self.settings
+        )
+        run = Run.start(
+            terms, Iterate(tuple(poses), tuple(steps)), label, self.started, self.settings
+        )
         run_penalty_loop(run, self.settings)
         snap_small_angles(run, self.settings)
         self.history += run.history
@@ -116,8 +118,9 @@ class _Driver:
         self.qp_time += run.qp_time
         return run
 
-    def finish(self, layout: Layout, iterate: Iterate,
-               current: list[RibbonPlan]) -> list[RibbonPlan]:  # fmt: skip
+    def finish(
+        self, layout: Layout, iterate: Iterate, current: list[RibbonPlan]
+    ) -> list[RibbonPlan]:
         """``current`` with the active ribbons replaced by the iterate's in exact form."""
         out = list(current)
         for r in layout.ribbons():
@@ -128,13 +131,15 @@ class _Driver:
         """Exact ribbon sets of the iterates worth returning: the final one if it was reached
         by a step and is feasible, then the best (least objective) earlier feasible ones."""
         final = [it for _, it in run.feasible[-1:] if it is run.iterate]
-        earlier = [it for _, it in sorted(run.feasible, key=lambda item: item[0])
-                   if it is not run.iterate]  # fmt: skip
+        earlier = [
+            it for _, it in sorted(run.feasible, key=lambda item: item[0]) if it is not run.iterate
+        ]
         chosen = [*final, *earlier[: self.settings.max_fallback_checks]]
         return [self.finish(run.terms.layout, iterate, current) for iterate in chosen]
 
-    def choose(self, run: Run, current: list[RibbonPlan],
-               active: list[int]) -> tuple[list[RibbonPlan], str, bool | None]:  # fmt: skip
+    def choose(
+        self, run: Run, current: list[RibbonPlan], active: list[int]
+    ) -> tuple[list[RibbonPlan], str, bool | None]:
         """The best verified of the run's candidates, never worse than ``current``: the
         ribbons, the status and whether they passed the verifier (None: not checked)."""
         verify = self.settings.verify
@@ -221,8 +226,9 @@ def _sequential(driver: _Driver, present: list[int]) -> _Outcome:
 def _result(driver: _Driver, rrt: RRTResult | None, outcome: _Outcome, started: float) -> SQPResult:
     problem, inputs = driver.problem, driver.inputs
     final, statuses, valid = outcome
-    ribbons = tuple(_reported(driver, r, ribbon, rrt, statuses.get(r))
-                    for r, ribbon in enumerate(final))  # fmt: skip
+    ribbons = tuple(
+        _reported(driver, r, ribbon, rrt, statuses.get(r)) for r, ribbon in enumerate(final)
+    )
     status = _overall(statuses)
     if status == NOT_RUN:
         driver.converged = False
@@ -232,15 +238,21 @@ def _result(driver: _Driver, rrt: RRTResult | None, outcome: _Outcome, started: 
         driver.messages.append(message)
         log.warning("%s (%s)", message, problem.name)
     return SQPResult(
-        ribbons=ribbons, status=status, valid=valid,
+        ribbons=ribbons,
+        status=status,
+        valid=valid,
         objective_before=float(sum(driver.objective(x) for x in inputs)),
         objective=float(sum(driver.objective(x) for x in final)),
-        iterations=driver.iterations, converged=driver.converged,
-        time=time.perf_counter() - started, verify_time=driver.verify_time,
+        iterations=driver.iterations,
+        converged=driver.converged,
+        time=time.perf_counter() - started,
+        verify_time=driver.verify_time,
         qp_time=driver.qp_time,
-        history=tuple(driver.history), messages=tuple(driver.messages),
-        mode=driver.settings.mode, rrt=rrt,
-    )  # fmt: skip
+        history=tuple(driver.history),
+        messages=tuple(driver.messages),
+        mode=driver.settings.mode,
+        rrt=rrt,
+    )
 
 
 def _reported(
@@ -259,9 +271,10 @@ def _reported(
         "optimized": status in (OPTIMIZED, FALLBACK_ITERATE),
         "objective_before": driver.objective(driver.inputs[r]),
         "objective": driver.objective(ribbon),
-        "total_curvature": totals.total_curvature, "total_torsion": totals.total_torsion,
+        "total_curvature": totals.total_curvature,
+        "total_torsion": totals.total_torsion,
         "steps": totals.steps,
-    }  # fmt: skip
+    }
     return solved_ribbon(spec, ribbon.poses, ribbon.steps, extra)
 
 

@@ -33,8 +33,7 @@ def input_ribbons(
     absent."""
     specs = problem.ribbons
     if initial is None:
-        steps_list = [straight_line(s.start, problem.entry, problem.limits.max_step)
-                      for s in specs]  # fmt: skip
+        steps_list = [straight_line(s.start, problem.entry, problem.limits.max_step) for s in specs]
         reasons: list[str | None] = [None] * len(specs)
     elif isinstance(initial, RRTResult):
         reasons = [r.reason for r in initial.ribbons]  # "<rrt status>: <why>" unless solved
@@ -45,10 +44,11 @@ def input_ribbons(
         steps_list = list(initial)
         reasons = [None] * len(specs)
     return [
-        failed_ribbon(spec, reason or "no input ribbon") if steps is None or len(steps) == 0
+        failed_ribbon(spec, reason or "no input ribbon")
+        if steps is None or len(steps) == 0
         else solved_ribbon(spec, integrate(spec.start, np.asarray(steps, float)), steps)
         for spec, steps, reason in zip(specs, steps_list, reasons, strict=True)
-    ]  # fmt: skip
+    ]
 
 
 def starting_form(
@@ -61,8 +61,9 @@ def starting_form(
         length = float(ribbon.steps[:, 0].sum())
         count = step_count(length, problem.limits.max_step)
         _, steps = resample(ribbon.poses, ribbon.steps, count)
-    steps = clip_and_land(start, steps, problem.entry, problem.limits,
-                          settings.min_step(problem.limits))  # fmt: skip
+    steps = clip_and_land(
+        start, steps, problem.entry, problem.limits, settings.min_step(problem.limits)
+    )
     return integrate(start, steps), steps
 
 

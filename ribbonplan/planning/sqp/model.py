@@ -77,9 +77,11 @@ class CostAndConstraints:
             EntryPlane(layout, problem),
             EntryInside(layout, problem, distance),
             ExitAngle(layout, problem),
-            *(CollisionTerm(kind, layout, world, settings.vertex_window)
-              for kind in COLLISION_KINDS),
-        ]  # fmt: skip
+            *(
+                CollisionTerm(kind, layout, world, settings.vertex_window)
+                for kind in COLLISION_KINDS
+            ),
+        ]
         self.limits, self.entry = problem.limits, problem.entry
         self.min_step = settings.min_step(problem.limits)
         self.angle_scale = settings.box_angle_scale
@@ -186,8 +188,9 @@ def solve_qp(
     tolerance = max(min(settings.qp_tolerance, 1e-4 * model.objective), MIN_QP_TOLERANCE)
     d = qp.solve(box, tolerance)
     predicted = old - model.merit_at(d, mu)
-    if qp.refines and predicted < max(settings.qp_refine * model.objective,
-                                      settings.min_improvement):  # fmt: skip
+    if qp.refines and predicted < max(
+        settings.qp_refine * model.objective, settings.min_improvement
+    ):
         fine = qp.solve(box, tolerance * 1e-2)
         better = old - model.merit_at(fine, mu)
         if better > predicted:
@@ -217,5 +220,12 @@ def corrected_model(
         exact = like(trial, iterate) if like is not None else constraint.value(trial)
         shift = np.nan_to_num(exact - lin.group_values(d), nan=0.0, posinf=0.0, neginf=0.0)
         shifted.append((name, lin.shifted(shift), hard))
-    return Model(model.layout, model.objective, model.hessian, model.gradient, model.linear,
-                 tuple(shifted), model.box_scale)  # fmt: skip
+    return Model(
+        model.layout,
+        model.objective,
+        model.hessian,
+        model.gradient,
+        model.linear,
+        tuple(shifted),
+        model.box_scale,
+    )

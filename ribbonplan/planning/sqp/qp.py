@@ -109,10 +109,18 @@ class OSQPQP(_BoxedQP):
         clock = time.perf_counter()
         self.solver = osqp.OSQP()
         self.solver.setup(
-            self.hessian, self.linear, self.matrix, self.lower, self.upper, verbose=False,
-            polishing=True, eps_abs=settings.qp_tolerance, eps_rel=settings.qp_tolerance,
-            max_iter=settings.qp_max_iterations, warm_starting=True,
-        )  # fmt: skip
+            self.hessian,
+            self.linear,
+            self.matrix,
+            self.lower,
+            self.upper,
+            verbose=False,
+            polishing=True,
+            eps_abs=settings.qp_tolerance,
+            eps_rel=settings.qp_tolerance,
+            max_iter=settings.qp_max_iterations,
+            warm_starting=True,
+        )
         self.seconds += time.perf_counter() - clock
 
     def solve(self, box: float, tolerance: float) -> np.ndarray:
@@ -170,8 +178,9 @@ class ClarabelQP(_BoxedQP):
         tolerance = self.settings.clarabel_tolerance
         options.tol_gap_abs = options.tol_gap_rel = options.tol_feas = tolerance
         options.max_iter = self.settings.clarabel_max_iterations
-        return clarabel.DefaultSolver(sp.triu(self.hessian, format="csc"), self.linear, matrix, b,
-                                      cones, options)  # fmt: skip
+        return clarabel.DefaultSolver(
+            sp.triu(self.hessian, format="csc"), self.linear, matrix, b, cones, options
+        )
 
 
 def _cone_rows(lower: np.ndarray, upper: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -225,5 +234,10 @@ def constraint_rows(
             upper.append(np.full(m, np.inf))
             row += m
         slack += lin.groups
-    return (np.concatenate(rows), np.concatenate(cols), np.concatenate(values),
-            np.concatenate(lower), np.concatenate(upper))  # fmt: skip
+    return (
+        np.concatenate(rows),
+        np.concatenate(cols),
+        np.concatenate(values),
+        np.concatenate(lower),
+        np.concatenate(upper),
+    )

@@ -110,8 +110,12 @@ class SQPResult:
         if self.rrt is not None:
             stages["rrt"] = self.rrt.stage_summary()
         stages["sqp"] = {
-            "mode": self.mode, "status": self.status, "valid": self.valid,
-            "iterations": self.iterations, "converged": self.converged,
-            "objective_before": self.objective_before, "objective": self.objective,
-        }  # fmt: skip
+            "mode": self.mode,
+            "status": self.status,
+            "valid": self.valid,
+            "iterations": self.iterations,
+            "converged": self.converged,
+            "objective_before": self.objective_before,
+            "objective": self.objective,
+        }
         return Plan(problem.name, delta, self.ribbons, {"stages": stages})

@@ -68,14 +68,28 @@ class Run:
     qp_time: float = 0.0
 
     @classmethod
-    def start(cls, terms: CostAndConstraints, iterate: Iterate, label: str | None,
-              started: float, settings: SQPSettings) -> Run:  # fmt: skip
+    def start(
+        cls,
+        terms: CostAndConstraints,
+        iterate: Iterate,
+        label: str | None,
+        started: float,
+        settings: SQPSettings,
+    ) -> Run:
         """A run from ``iterate`` with the initial mu and box; ``label`` names its ribbon in
         the history (sequential mode), ``started`` is when the optimization began (s)."""
         mu = settings.initial_mu
-        return cls(terms, iterate, merit(terms, iterate, mu), mu, settings.initial_box, label,
-                   started, started + settings.time_limit,
-                   qp_tolerance=settings.qp_tolerance)  # fmt: skip
+        return cls(
+            terms,
+            iterate,
+            merit(terms, iterate, mu),
+            mu,
+            settings.initial_box,
+            label,
+            started,
+            started + settings.time_limit,
+            qp_tolerance=settings.qp_tolerance,
+        )
 
 
 def run_penalty_loop(run: Run, settings: SQPSettings) -> None:
@@ -156,8 +170,9 @@ def _steps_in_boxes(run: Run, model: Model, qp: QPSolver, settings: SQPSettings)
         if predicted < 0.0:  # the QP stopped short of the optimum: a smaller box is easier
             run.box *= settings.box_shrink
             continue
-        if predicted < max(settings.min_improvement,
-                           settings.min_relative_improvement * run.current.value):  # fmt: skip
+        if predicted < max(
+            settings.min_improvement, settings.min_relative_improvement * run.current.value
+        ):
             return True
         candidate = _step(run.terms, run.iterate, d)
         new = merit(run.terms, candidate, run.mu)
@@ -184,8 +199,16 @@ def _second_order_step(
     return trial, trial_merit
 
 
-def _judge(run: Run, model: Model, d: np.ndarray, predicted: float, candidate: Iterate,
-           new: Merit, qp_iterations: int, settings: SQPSettings) -> bool:  # fmt: skip
+def _judge(
+    run: Run,
+    model: Model,
+    d: np.ndarray,
+    predicted: float,
+    candidate: Iterate,
+    new: Merit,
+    qp_iterations: int,
+    settings: SQPSettings,
+) -> bool:
     """Accept or reject a trial point (judged against the prediction of step d), update the
     box, record the step; whether it was accepted."""
     ratio = _ratio(run, new, predicted)
@@ -220,32 +243,54 @@ def _step(terms: CostAndConstraints, iterate: Iterate, d: np.ndarray) -> Iterate
 
 def _record(run: Run, box, predicted, actual, ratio, accepted, qp_iterations) -> IterationRecord:
     return IterationRecord(
-        iteration=run.iterations, ribbon=run.label, objective=run.current.objective,
-        max_violation=run.current.max_violation, merit=run.current.value,
-        model_improvement=predicted, exact_improvement=actual, ratio=ratio, box=box,
-        mu=run.mu, accepted=accepted, qp_iterations=qp_iterations,
+        iteration=run.iterations,
+        ribbon=run.label,
+        objective=run.current.objective,
+        max_violation=run.current.max_violation,
+        merit=run.current.value,
+        model_improvement=predicted,
+        exact_improvement=actual,
+        ratio=ratio,
+        box=box,
+        mu=run.mu,
+        accepted=accepted,
+        qp_iterations=qp_iterations,
         time=time.perf_counter() - run.started,
-    )  # fmt: skip
+    )
 
 
-def _log_terms(model: Model, d: np.ndarray, old: Merit, new: Merit, ratio: float,
-               accepted: bool) -> None:  # fmt: skip
+def _log_terms(
+    model: Model, d: np.ndarray, old: Merit, new: Merit, ratio: float, accepted: bool
+) -> None:
     """The per-term table (old exact, model change, exact change, ratio) at debug level."""
     if not log.isEnabledFor(logging.DEBUG):
         return
     zero = np.zeros(model.layout.size)
     lines = [f"{'term':<22}{'old exact':>12}{'model chg':>12}{'exact chg':>12}{'ratio':>11}"]
-    rows = [("objective", old.objective, model.objective_at(d) - model.objective,
-             new.objective - old.objective)]  # fmt: skip
+    rows = [
+        (
+            "objective",
+            old.objective,
+            model.objective_at(d) - model.objective,
+            new.objective - old.objective,
+        )
+    ]
     before, after = model.penalties_at(zero), model.penalties_at(d)
     for name, _, hard in model.terms:
         if hard:
             continue
-        rows.append((name, old.penalties[name], after[name] - before[name],
-                     new.penalties[name] - old.penalties[name]))  # fmt: skip
+        rows.append(
+            (
+                name,
+                old.penalties[name],
+                after[name] - before[name],
+                new.penalties[name] - old.penalties[name],
+            )
+        )
     for name, exact_old, model_change, exact_change in rows:
         term_ratio = exact_change / model_change if model_change else math.nan
-        lines.append(f"{name:<22}{exact_old:12.4g}{model_change:12.4g}{exact_change:12.4g}"
-                     f"{term_ratio:11.3g}")  # fmt: skip
+        lines.append(
+            f"{name:<22}{exact_old:12.4g}{model_change:12.4g}{exact_change:12.4g}{term_ratio:11.3g}"
+        )
     verdict = "accepted" if accepted else "rejected"
     log.debug("mu %g, ratio %.3g, %s\n%s", old.mu, ratio, verdict, "\n".join(lines))

@@ -116,10 +116,14 @@ class SQPSettings:
             (self.mode in MODES, f"mode must be one of {MODES}, got {self.mode!r}"),
             (self.order in ("given", "farthest", "nearest"), f"bad order {self.order!r}"),
             (self.max_iterations >= 0, "max_iterations must be >= 0"),
-            (0 < self.min_box <= self.initial_box <= self.max_box, "need 0 < min_box <= "
-             "initial_box <= max_box"),
-            (self.box_grow >= 1 and 0 < self.box_shrink < 1, "need box_grow >= 1, "
-             "0 < box_shrink < 1"),
+            (
+                0 < self.min_box <= self.initial_box <= self.max_box,
+                "need 0 < min_box <= initial_box <= max_box",
+            ),
+            (
+                self.box_grow >= 1 and 0 < self.box_shrink < 1,
+                "need box_grow >= 1, 0 < box_shrink < 1",
+            ),
             (0 < self.accept_ratio < 1, "accept_ratio must lie in (0, 1)"),
             (self.initial_mu > 0 and self.mu_factor > 1, "need initial_mu > 0, mu_factor > 1"),
             (self.max_mu_increases >= 0, "max_mu_increases must be >= 0"),
@@ -127,11 +131,15 @@ class SQPSettings:
             (self.margin >= 0 and self.distance_cutoff > 0, "need margin >= 0, cutoff > 0"),
             (0 < self.min_step_fraction < 1, "min_step_fraction must lie in (0, 1)"),
             (self.time_limit > 0, "time_limit must be > 0"),
-            (self.qp_solver in QP_SOLVERS,
-             f"qp_solver must be one of {QP_SOLVERS}, got {self.qp_solver!r}"),
-            (0 < self.clarabel_tolerance < 1 and self.clarabel_max_iterations >= 1,
-             "need 0 < clarabel_tolerance < 1 and clarabel_max_iterations >= 1"),
-        )  # fmt: skip
+            (
+                self.qp_solver in QP_SOLVERS,
+                f"qp_solver must be one of {QP_SOLVERS}, got {self.qp_solver!r}",
+            ),
+            (
+                0 < self.clarabel_tolerance < 1 and self.clarabel_max_iterations >= 1,
+                "need 0 < clarabel_tolerance < 1 and clarabel_max_iterations >= 1",
+            ),
+        )
         for ok, message in checks:
             if not ok:
                 raise ValueError(message)

@@ -70,8 +70,9 @@ def _support_weights(vertices: np.ndarray, height: np.ndarray, point: np.ndarray
 _AFFINE = 1e3  # weight of "the weights sum to 1" in the least-squares fit
 
 
-def _touches_with_face(vertices: np.ndarray | None, point: np.ndarray,
-                       normal: np.ndarray) -> np.ndarray:  # fmt: skip
+def _touches_with_face(
+    vertices: np.ndarray | None, point: np.ndarray, normal: np.ndarray
+) -> np.ndarray:
     """(M,) whether objects with vertices (M, V, 3) touch their witness points (M, 3) with a
     face, seen along normals (M, 3) pointing away from them; True where unknown (None)."""
     if vertices is None:
@@ -149,9 +150,17 @@ class CollisionTerm:
         found = self._moving(iterate)
         positions = np.concatenate([poses[:, :3, 3] for poses in iterate.poses])
         vertices = self.world.pieces(iterate).pieces.vertices
-        mirrored = Contacts(found.other_ribbon, found.other_piece, found.ribbon, found.piece,
-                            found.distance, -found.normal, found.other_point, found.point,
-                            found.need)  # fmt: skip
+        mirrored = Contacts(
+            found.other_ribbon,
+            found.other_piece,
+            found.ribbon,
+            found.piece,
+            found.distance,
+            -found.normal,
+            found.other_point,
+            found.point,
+            found.need,
+        )
         every = np.arange(len(found.need))
         pair = np.flatnonzero(found.other_ribbon >= 0)
         other_face = _touches_with_face(
@@ -160,10 +169,20 @@ class CollisionTerm:
         own_face = self._touches_with_face(positions, vertices, found)
         rows = _Rows()
         rows.add(*self._witness_rows(positions, vertices, found, mirrored))
-        rows.add(*self._vertex_rows(positions, vertices, found, mirrored, every, rows.count,
-                                    other_face))  # fmt: skip
-        rows.add(*self._vertex_rows(positions, vertices, mirrored.take(pair), found.take(pair),
-                                    pair, rows.count, own_face[pair]))  # fmt: skip
+        rows.add(
+            *self._vertex_rows(positions, vertices, found, mirrored, every, rows.count, other_face)
+        )
+        rows.add(
+            *self._vertex_rows(
+                positions,
+                vertices,
+                mirrored.take(pair),
+                found.take(pair),
+                pair,
+                rows.count,
+                own_face[pair],
+            )
+        )
         if self.kind == "implant":
             rows.add(*self._corner_rows(iterate, positions, vertices, found, rows.count))
         return rows.linearization(len(found.need))
@@ -183,8 +202,9 @@ class CollisionTerm:
         lowest = height.min(axis=1, initial=np.inf)[:, None]
         return np.count_nonzero(height <= lowest + FACE_TOLERANCE, axis=1) >= 3
 
-    def _motion_entries(self, positions, all_vertices, found: Contacts, row: np.ndarray,
-                        sign: float) -> Entries:  # fmt: skip
+    def _motion_entries(
+        self, positions, all_vertices, found: Contacts, row: np.ndarray, sign: float
+    ) -> Entries:
         """Entries ``sign * n . dq`` for rows (M,): q the witness point on the contacts'
         pieces, moving as the convex combination of its supporting vertices."""
         vertices, height, base, lever = self._side(positions, all_vertices, found)
@@ -200,8 +220,9 @@ class CollisionTerm:
         parts = [self._motion_entries(positions, all_vertices, found, row, -1.0)]
         pair = np.flatnonzero(found.other_ribbon >= 0)
         # the mirrored normal is -n: -(-n).dq = +n.dq
-        parts.append(self._motion_entries(positions, all_vertices, mirrored.take(pair), row[pair],
-                                          -1.0))  # fmt: skip
+        parts.append(
+            self._motion_entries(positions, all_vertices, mirrored.take(pair), row[pair], -1.0)
+        )
         return parts, found.need - found.distance, row
 
     def _vertex_rows(
@@ -235,8 +256,9 @@ class CollisionTerm:
         parts = [sparse_entries(row, base[m, v], own)]
         pair = np.flatnonzero(found.other_ribbon[m] >= 0)
         if len(pair):
-            parts.append(self._motion_entries(positions, all_vertices, other.take(m[pair]),
-                                              row[pair], -1.0))  # fmt: skip
+            parts.append(
+                self._motion_entries(positions, all_vertices, other.take(m[pair]), row[pair], -1.0)
+            )
         return parts, constant, group_of[m]
 
     def _corner_rows(

@@ -97,8 +97,17 @@ class Contacts:
         need: np.ndarray,
     ) -> Contacts:
         """Contacts from a distance batch (M,) and index arrays (M,)."""
-        return Contacts(ribbon, piece, other_ribbon, other_piece, batch.distance, batch.normal,
-                        batch.point_on_piece, batch.point_on_other, need)  # fmt: skip
+        return Contacts(
+            ribbon,
+            piece,
+            other_ribbon,
+            other_piece,
+            batch.distance,
+            batch.normal,
+            batch.point_on_piece,
+            batch.point_on_other,
+            need,
+        )
 
     @staticmethod
     def concatenate(parts: list[Contacts]) -> Contacts:
@@ -107,8 +116,12 @@ class Contacts:
         if not parts:
             shapes = {"normal": (0, 3), "point": (0, 3), "other_point": (0, 3)}
             ints = {"ribbon", "piece", "other_ribbon", "other_piece"}
-            return Contacts(*(np.zeros(shapes.get(f, (0,)), dtype=np.int64 if f in ints
-                                       else float) for f in fields))  # fmt: skip
+            return Contacts(
+                *(
+                    np.zeros(shapes.get(f, (0,)), dtype=np.int64 if f in ints else float)
+                    for f in fields
+                )
+            )
         return Contacts(*(np.concatenate([getattr(p, f) for p in parts]) for f in fields))
 
 
@@ -185,8 +198,9 @@ class CollisionWorld:
         error from everything else."""
         self.specs: tuple[RibbonSpec, ...] = problem.ribbons
         self.distance, self.cutoff = distance, cutoff
-        self.hull_errors = np.array([hull_error_bound(problem.limits, spec.width, spec.thickness)
-                                     for spec in self.specs])  # fmt: skip
+        self.hull_errors = np.array(
+            [hull_error_bound(problem.limits, spec.width, spec.thickness) for spec in self.specs]
+        )
         self.reach = distance + 2 * float(self.hull_errors.max()) + cutoff
         self.wall_mesh = problem.extended_implant
         self.wall = problem.wall
@@ -203,13 +217,16 @@ class CollisionWorld:
             return None
         if kind == "ribbons":
             first = np.concatenate([[0], np.cumsum([len(q) - 1 for q in iterate.poses])[:-1]])
-            return self.pieces(iterate).pieces.vertices[first[found.other_ribbon]
-                                                        + found.other_piece]  # fmt: skip
+            return self.pieces(iterate).pieces.vertices[
+                first[found.other_ribbon] + found.other_piece
+            ]
         if kind == "dwell":
             return self.dwell.vertices[found.other_piece]
-        table = np.stack([np.full((8, 3), np.nan) if v is None else v
-                          for v in self.obstacle_vertices]) if self.obstacles else \
-            np.zeros((0, 8, 3))  # fmt: skip
+        table = (
+            np.stack([np.full((8, 3), np.nan) if v is None else v for v in self.obstacle_vertices])
+            if self.obstacles
+            else np.zeros((0, 8, 3))
+        )
         return table[found.other_piece]
 
     def need(self, ribbon: np.ndarray, other: np.ndarray | None = None) -> np.ndarray:
@@ -223,23 +240,30 @@ class CollisionWorld:
         if "pieces" not in iterate.cache:
             vertices = tuple(
                 piece_vertices(poses, spec.width, spec.thickness)
-                if len(poses) > 1 else np.zeros((0, 8, 3))
+                if len(poses) > 1
+                else np.zeros((0, 8, 3))
                 for poses, spec in zip(iterate.poses, self.specs, strict=True)
-            )  # fmt: skip
+            )
             owner = np.concatenate([np.full(len(v), r) for r, v in enumerate(vertices)])
             index = np.concatenate([np.arange(len(v)) for v in vertices])
             iterate.cache["pieces"] = RibbonPieces(
-                vertices, ConvexPieces(np.concatenate(vertices)), owner.astype(np.int64),
+                vertices,
+                ConvexPieces(np.concatenate(vertices)),
+                owner.astype(np.int64),
                 index.astype(np.int64),
-            )  # fmt: skip
+            )
         return iterate.cache["pieces"]  # type: ignore[return-value]
 
     def contacts(self, iterate: Iterate, kind: str) -> Contacts:
         """Near contacts of one of :data:`COLLISION_KINDS` at the iterate (cached on it)."""
         key = f"contacts:{kind}"
         if key not in iterate.cache:
-            search = {"implant": self._implant, "obstacles": self._obstacles,
-                      "dwell": self._dwell, "ribbons": self._ribbons}[kind]  # fmt: skip
+            search = {
+                "implant": self._implant,
+                "obstacles": self._obstacles,
+                "dwell": self._dwell,
+                "ribbons": self._ribbons,
+            }[kind]
             found = search(self.pieces(iterate))
             iterate.cache[key] = found.take(found.distance < found.need + self.cutoff)
         return iterate.cache[key]  # type: ignore[return-value]
@@ -256,10 +280,12 @@ class CollisionWorld:
         key = f"corners:{window}"
         if key in iterate.cache:
             return iterate.cache[key]  # type: ignore[return-value]
-        corners = np.concatenate([
-            cross_section_corners(poses, spec.width, spec.thickness).reshape(-1, 3)
-            for poses, spec in zip(iterate.poses, self.specs, strict=True)
-        ])  # fmt: skip
+        corners = np.concatenate(
+            [
+                cross_section_corners(poses, spec.width, spec.thickness).reshape(-1, 3)
+                for poses, spec in zip(iterate.poses, self.specs, strict=True)
+            ]
+        )
         first = np.concatenate([[0], np.cumsum([4 * len(q) for q in iterate.poses])[:-1]])
         found = self.contacts(iterate, "implant")
         base = first[found.ribbon] + 4 * found.piece
@@ -268,8 +294,9 @@ class CollisionWorld:
         bound = self._corner_memory.lower_bound(corners[:, None])
         wanted = np.flatnonzero((asked > -np.inf) & ~(bound > asked))
         distance, normal = np.full(len(corners), np.inf), np.zeros((len(corners), 3))
-        distance[wanted], normal[wanted] = _point_clearance(corners[wanted], self.wall_mesh,
-                                                            self.wall)  # fmt: skip
+        distance[wanted], normal[wanted] = _point_clearance(
+            corners[wanted], self.wall_mesh, self.wall
+        )
         self._corner_memory.remember(corners[:, None], distance, wanted)
         iterate.cache[key] = (distance, normal)
         return distance, normal
@@ -334,8 +361,7 @@ def _point_clearance(
     for i, point in enumerate(points):
         place.setTranslation(point)
         result.clear()
-        distance[i] = coal.distance(solid.geometry, solid.transform, _POINT, place, request,
-                                    result)  # fmt: skip
+        distance[i] = coal.distance(solid.geometry, solid.transform, _POINT, place, request, result)
         witness[i] = result.getNearestPoint1()
     inside = mesh.contains(points) if len(points) else np.zeros(0, bool)
     offset = points - witness

@@ -90,8 +90,12 @@ class EntryInside:
             owners.append(np.full(4 * (1 if entry.kind == "disk" else 4), r))
         if not values:
             return np.zeros(0), np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0, dtype=np.int64)
-        return (np.concatenate(values), np.concatenate(vectors), np.concatenate(levers),
-                np.concatenate(owners))  # fmt: skip
+        return (
+            np.concatenate(values),
+            np.concatenate(vectors),
+            np.concatenate(levers),
+            np.concatenate(owners),
+        )
 
     def value(self, iterate: Iterate) -> np.ndarray:
         """(m,) row values (mm, <= 0 inside)."""
@@ -128,7 +132,8 @@ class ExitAngle:
         ribbons = self.layout.ribbons()
         tangents = np.array([iterate.poses[r][-1, :3, 0] for r in ribbons]).reshape(-1, 3)
         base = np.array([self.layout.pose_base[r][-1] for r in ribbons], dtype=np.int64)
-        block = np.concatenate([np.zeros_like(tangents), -np.cross(tangents, self.entry.normal)],
-                               axis=1)[:, None, :]  # fmt: skip
+        block = np.concatenate(
+            [np.zeros_like(tangents), -np.cross(tangents, self.entry.normal)], axis=1
+        )[:, None, :]
         parts = [sparse_entries(np.arange(len(ribbons)), base, block)]
         return linearization_of(parts, self.value(iterate), None, None, False)

@@ -77,8 +77,9 @@ class Linearization:
     def shifted(self, shift: np.ndarray) -> Linearization:
         """The same rows with each group's constants moved by ``shift`` (groups,)."""
         constant = self.constant + shift[self.group]
-        return Linearization(self.rows, self.cols, self.values, constant, self.group,
-                             self.groups, self.equality)  # fmt: skip
+        return Linearization(
+            self.rows, self.cols, self.values, constant, self.group, self.groups, self.equality
+        )
 
     def penalty(self, d: np.ndarray) -> float:
         """The l1 penalty of the model at the step d (n,) (mm or rad)."""

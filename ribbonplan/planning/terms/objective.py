@@ -21,8 +21,9 @@ def curvature_torsion_objective(steps: np.ndarray, weights: Weights) -> float:
     """``alpha_kappa sum k^2 + alpha_tau sum w^2`` (rad^2) of one ribbon's steps (T, 3)
     ``(s, k, w)``; 0 for no steps."""
     steps = np.asarray(steps, float)
-    return float(weights.curvature * (steps[:, 1] ** 2).sum()
-                 + weights.torsion * (steps[:, 2] ** 2).sum())  # fmt: skip
+    return float(
+        weights.curvature * (steps[:, 1] ** 2).sum() + weights.torsion * (steps[:, 2] ** 2).sum()
+    )
 
 
 class CurvatureTorsionCost:
@@ -39,8 +40,9 @@ class CurvatureTorsionCost:
     def value(self, iterate: Iterate) -> float:
         """The objective (rad^2) at the iterate."""
         ribbons = self.layout.ribbons()
-        return float(sum(curvature_torsion_objective(iterate.steps[r], self.weights)
-                         for r in ribbons))  # fmt: skip
+        return float(
+            sum(curvature_torsion_objective(iterate.steps[r], self.weights) for r in ribbons)
+        )
 
     def convexify(self, iterate: Iterate) -> tuple[np.ndarray, np.ndarray]:
         """``(P, q)``, each (n,): the change of the objective is ``q.d + d.(P*d)/2`` exactly."""

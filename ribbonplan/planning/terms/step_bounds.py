@@ -62,9 +62,12 @@ def linear_constraints(
         var_upper[base] = limits.max_step - steps[:, 0]
         count = len(steps)
         for column, (bound, total) in enumerate(
-            ((limits.max_curvature, limits.max_total_curvature),
-             (limits.max_torsion, limits.max_total_torsion)), start=1,
-        ):  # fmt: skip
+            (
+                (limits.max_curvature, limits.max_total_curvature),
+                (limits.max_torsion, limits.max_total_torsion),
+            ),
+            start=1,
+        ):
             block = _angle_rows(steps, base, absolute + (column - 1) * count, column, bound, total)
             (rows, cols, values), lo, hi = block
             parts.append((rows + row, cols, values))
@@ -93,25 +96,33 @@ def _angle_rows(
     i = np.arange(count)
     # rows 4i, 4i+1: +-dx - bound ds <= bound s0 -+ x0; rows 4i+2, 4i+3: da -+ dx >= +-x0 - a0
     sign = np.array([1.0, -1.0])
-    rows = np.concatenate([
-        np.repeat(4 * i[:, None] + np.arange(2), 2, axis=1).ravel(),
-        np.repeat(4 * i[:, None] + 2 + np.arange(2), 2, axis=1).ravel(),
-        np.full(count, 4 * count),
-    ])  # fmt: skip
-    cols = np.concatenate([
-        np.stack([base + column, base, base + column, base], axis=1).ravel(),
-        np.stack([absolute, base + column, absolute, base + column], axis=1).ravel(),
-        absolute,
-    ])  # fmt: skip
-    values = np.concatenate([
-        np.tile([sign[0], -bound, sign[1], -bound], count),
-        np.tile([1.0, -1.0, 1.0, 1.0], count),
-        np.ones(count),
-    ])  # fmt: skip
+    rows = np.concatenate(
+        [
+            np.repeat(4 * i[:, None] + np.arange(2), 2, axis=1).ravel(),
+            np.repeat(4 * i[:, None] + 2 + np.arange(2), 2, axis=1).ravel(),
+            np.full(count, 4 * count),
+        ]
+    )
+    cols = np.concatenate(
+        [
+            np.stack([base + column, base, base + column, base], axis=1).ravel(),
+            np.stack([absolute, base + column, absolute, base + column], axis=1).ravel(),
+            absolute,
+        ]
+    )
+    values = np.concatenate(
+        [
+            np.tile([sign[0], -bound, sign[1], -bound], count),
+            np.tile([1.0, -1.0, 1.0, 1.0], count),
+            np.ones(count),
+        ]
+    )
     inf = np.full(count, np.inf)
     lower = np.concatenate([np.stack([-inf, -inf, x - a0, -x - a0], axis=1).ravel(), [-np.inf]])
     upper = np.concatenate(
-        [np.stack([bound * s - x, bound * s + x, inf, inf], axis=1).ravel(),
-         [sqp_total_bound(total) - a0.sum()]]
-    )  # fmt: skip
+        [
+            np.stack([bound * s - x, bound * s + x, inf, inf], axis=1).ravel(),
+            [sqp_total_bound(total) - a0.sum()],
+        ]
+    )
     return (rows, cols, values), lower, upper
