@@ -14,16 +14,15 @@ import trimesh
 import yaml
 from skimage.measure import marching_cubes
 
-from ribbonplan.evaluation.coverage import (
-    _column_crossings,
-    _GridBox,
-    coverage,
-    dwell_points,
-    ray_contains,
-    tumour_points,
-)
+from ribbonplan.evaluation.coverage import coverage, dwell_points, tumour_points
 from ribbonplan.geometry import inside
-from ribbonplan.geometry.inside import _exact_orientation, grid_points_inside
+from ribbonplan.geometry.inside import (
+    GridBox,
+    _exact_orientation,
+    column_crossings,
+    grid_points_inside,
+    ray_contains,
+)
 from ribbonplan.geometry.shapes import (
     ShapeGeometry,
     from_manifold,
@@ -198,9 +197,9 @@ def test_columns_crossing_an_open_mesh_an_odd_number_of_times_use_the_ray_test(p
     box = mesh_of(box={"center": [2, 2, 2], "size": [4, 4, 4]})
     top = np.flatnonzero(box.triangles_center[:, 2] == 4)
     opened = trimesh.Trimesh(box.vertices, np.delete(box.faces, top[0], axis=0), process=False)
-    grid = _GridBox.around(opened.bounds, 1.0)
+    grid = GridBox.around(opened.bounds, 1.0)
     assert np.all(grid.low == 0)  # local grid indices are global ones here
-    column, _, odd = _column_crossings(opened, grid)
+    column, _, odd = column_crossings(opened, grid)
     # Open columns: one crossing (the bottom), under the removed half of the top face.
     assert len(odd) > 0 and not np.isin(odd, column).any()
     points = {tuple(p) for p in tumour_points(with_tumours(problem, [opened], 1.0))}
@@ -330,7 +329,7 @@ def test_points_inside_a_voxel_surface_match_the_ray_test(spacing, monkeypatch):
     )
     fast = grid_points_inside(mesh, spacing)
     assert sum(close_calls) > 100
-    box = _GridBox.around(mesh.bounds, spacing)
+    box = GridBox.around(mesh.bounds, spacing)
     grid = box.points(np.arange(int(box.size)))
     np.testing.assert_array_equal(fast, grid[ray_contains(mesh, grid)])
     assert len(fast) > 0

@@ -14,7 +14,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from .data import Source
-from .tg43 import MM_PER_CM, R_MIN_CM, _reference, dose_rate_matrix
+from .tg43 import MM_PER_CM, R_MIN_CM, dose_rate_matrix, reference_geometry_factor
 
 SECONDS_PER_HOUR = 3600.0
 CGY_PER_GY = 100.0
@@ -40,7 +40,7 @@ def rate_bound(source: Source, distance_mm: ArrayLike) -> np.ndarray:
         np.interp(r, source.radial_r_cm, source.radial_g), np.append(tail, 0.0).take(beyond)
     )
     scale = source.dose_rate_constant * float(source.anisotropy.max())
-    scale /= _reference(source.active_length_cm)
+    scale /= reference_geometry_factor(source.active_length_cm)
     with np.errstate(divide="ignore"):
         bound = scale * g_max / (r * r - half * half)
     return np.where(r > half + R_MIN_CM, bound, np.inf)

@@ -158,7 +158,7 @@ def _clamp_to_capsule(z: np.ndarray, y: np.ndarray, length: float) -> tuple[np.n
 
 
 @functools.cache
-def _reference(length: float) -> float:
+def reference_geometry_factor(length: float) -> float:
     """G_L(1 cm, 90 deg) in cm^-2 of a segment of ``length`` cm."""
     return float(_geometry_zy(np.zeros(1), np.ones(1), length)[0])
 
@@ -180,7 +180,7 @@ def _dose_rate_zy(
     theta = np.arctan2(y, z)
     theta *= 180.0 / np.pi
     rate = _geometry_zy(z, y, length, r2)
-    rate *= source.dose_rate_constant / _reference(length)
+    rate *= source.dose_rate_constant / reference_geometry_factor(length)
     rate *= radial_dose(source, r)
     rate *= anisotropy(source, r, theta)
     return rate

@@ -23,15 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import cKDTree
 
-# The tumour grid's internals live in ribbonplan.geometry.inside (the DICOM exporter's synthetic
-# CT fills the implant with them too); re-exported here under the names they had.
-from ribbonplan.geometry.inside import NEAR_SURFACE as NEAR_SURFACE
-from ribbonplan.geometry.inside import RAY_DIRECTIONS as RAY_DIRECTIONS
-from ribbonplan.geometry.inside import _column_crossings as _column_crossings
-from ribbonplan.geometry.inside import _GridBox as _GridBox
-from ribbonplan.geometry.inside import _run_points as _run_points
-from ribbonplan.geometry.inside import _tumour_runs as _tumour_runs
-from ribbonplan.geometry.inside import ray_contains as ray_contains
+from ribbonplan.geometry.inside import GridBox, run_points, tumour_runs
 from ribbonplan.geometry.ribbon import dwell_points
 from ribbonplan.limits import check_work
 from ribbonplan.plans import Plan
@@ -52,14 +44,15 @@ def tumour_points(problem: Problem) -> np.ndarray:
     ``problem.coverage_grid``.
 
     Each tumour's mesh is filled column by column along z by exact ray parity; the few points
-    within :data:`NEAR_SURFACE` of its surface are classified by trimesh's ray test
-    (:func:`ray_contains`) instead, so the set is that of testing every grid point of the
-    tumour's bounding box with ``mesh.contains`` (see :func:`_tumour_runs`). Points exactly on
+    within :data:`~ribbonplan.geometry.inside.NEAR_SURFACE` of its surface are classified by
+    trimesh's ray test (:func:`~ribbonplan.geometry.inside.ray_contains`) instead, so the set
+    is that of testing every grid point of the tumour's bounding box with ``mesh.contains``
+    (see :func:`~ribbonplan.geometry.inside.tumour_runs`). Points exactly on
     a surface count as outside, as they do for ``mesh.contains`` (except where it decides them
-    at random, see :func:`ray_contains`).
+    at random, see :func:`ribbonplan.geometry.inside.ray_contains`).
     """
     spacing = problem.coverage_grid
-    boxes = sum(_GridBox.around(t.mesh.bounds, spacing).size for t in problem.tumors)
+    boxes = sum(GridBox.around(t.mesh.bounds, spacing).size for t in problem.tumors)
     check_work(
         "grid_points",
         boxes,
@@ -67,10 +60,10 @@ def tumour_points(problem: Problem) -> np.ndarray:
         f"grid points in the tumours' bounding boxes at {spacing:g} mm",
         "a coarser coverage.grid",
     )
-    runs = [_tumour_runs(tumour.mesh, spacing) for tumour in problem.tumors]
+    runs = [tumour_runs(tumour.mesh, spacing) for tumour in problem.tumors]
     if not runs:
         return np.zeros((0, 3))
-    return _run_points(np.vstack(runs)) * spacing
+    return run_points(np.vstack(runs)) * spacing
 
 
 @dataclass(frozen=True)

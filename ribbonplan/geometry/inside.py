@@ -35,7 +35,7 @@ _INDEX_SLACK = 1e-9
 
 
 @dataclass(frozen=True)
-class _GridBox:
+class GridBox:
     """The grid points ``spacing * (low + index)``, ``0 <= index < shape``, around one mesh.
 
     Attributes:
@@ -49,7 +49,7 @@ class _GridBox:
     shape: np.ndarray
 
     @classmethod
-    def around(cls, bounds: np.ndarray, spacing: float) -> _GridBox:
+    def around(cls, bounds: np.ndarray, spacing: float) -> GridBox:
         """The grid points within ``bounds`` (2, 3) (mm), the range of the brute-force test."""
         low = np.ceil(bounds[0] / spacing)
         high = np.floor(bounds[1] / spacing)
@@ -86,20 +86,20 @@ class _GridBox:
         return first.astype(np.int64), last.astype(np.int64)
 
 
-def _tumour_runs(mesh: trimesh.Trimesh, spacing: float) -> np.ndarray:
+def tumour_runs(mesh: trimesh.Trimesh, spacing: float) -> np.ndarray:
     """(R, 4) runs ``(i, j, k_first, k_last)`` of grid points inside a closed mesh.
 
     The points are those of the brute-force test ``mesh.contains`` on every grid point of
     the mesh's bounding box: every z column is filled between pairs of its crossings with the
-    surface (exact parity, :func:`_column_crossings`), then :func:`ray_contains` decides the
+    surface (exact parity, :func:`column_crossings`), then :func:`ray_contains` decides the
     points near the surface (:func:`_near_surface`) and those of any column whose crossings
     do not pair up (none for a closed mesh).
     """
-    box = _GridBox.around(mesh.bounds, spacing)
+    box = GridBox.around(mesh.bounds, spacing)
     if np.any(box.shape == 0):
         return np.zeros((0, 4), dtype=np.int64)
     inside = np.zeros(tuple(box.shape), dtype=bool)
-    column, z, odd = _column_crossings(mesh, box)
+    column, z, odd = column_crossings(mesh, box)
     inside.flat[_parity_fill(column, z, box)] = True
     tolerance = NEAR_SURFACE * (float(np.abs(mesh.bounds).max()) + float(mesh.scale))
     check = np.union1d(_near_surface(mesh, box, tolerance), _column_points(odd, box))
@@ -153,7 +153,7 @@ def _triangle_bounds(triangles: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return np.minimum(np.minimum(a, b), c), np.maximum(np.maximum(a, b), c)
 
 
-def _ragged_range(first: np.ndarray, last: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def ragged_range(first: np.ndarray, last: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Every ``(n, v)`` with ``first[n] <= v <= last[n]``, as the arrays ``n`` and ``v``."""
     count = np.maximum(last - first + 1, 0)
     item = np.repeat(np.arange(len(count)), count)
@@ -168,13 +168,13 @@ def _ragged_pairs(
     (inclusive), as three arrays."""
     width = np.maximum(w_range[1] - w_range[0] + 1, 0)
     rows = np.where(width > 0, u_range[1], u_range[0] - 1)
-    item, u = _ragged_range(u_range[0], rows)
-    row, w = _ragged_range(w_range[0][item], w_range[1][item])
+    item, u = ragged_range(u_range[0], rows)
+    row, w = ragged_range(w_range[0][item], w_range[1][item])
     return item[row], u[row], w
 
 
-def _column_crossings(
-    mesh: trimesh.Trimesh, box: _GridBox
+def column_crossings(
+    mesh: trimesh.Trimesh, box: GridBox
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Where the grid's z columns cross the mesh surface.
 
@@ -318,25 +318,25 @@ def _integer_orientation(origin: np.ndarray, end: np.ndarray, at: np.ndarray) ->
     return (value > 0).astype(float) - (value < 0).astype(float)
 
 
-def _parity_fill(column: np.ndarray, z: np.ndarray, box: _GridBox) -> np.ndarray:
+def _parity_fill(column: np.ndarray, z: np.ndarray, box: GridBox) -> np.ndarray:
     """Flat local indices of the grid points between crossings ``2m`` and ``2m + 1`` of their
-    column (``column``, ``z`` as from :func:`_column_crossings`)."""
+    column (``column``, ``z`` as from :func:`column_crossings`)."""
     enter, leave = z[0::2] / box.spacing, z[1::2] / box.spacing
     first = np.maximum(np.ceil(enter) - box.low[2], 0).astype(np.int64)
     last = np.minimum(np.floor(leave) - box.low[2], box.shape[2] - 1).astype(np.int64)
-    item, k = _ragged_range(first, last)
+    item, k = ragged_range(first, last)
     return column[0::2][item] * box.shape[2] + k
 
 
-def _column_points(columns: np.ndarray, box: _GridBox) -> np.ndarray:
+def _column_points(columns: np.ndarray, box: GridBox) -> np.ndarray:
     """Flat local indices of every grid point of the given flat (x, y) columns."""
-    item, k = _ragged_range(
+    item, k = ragged_range(
         np.zeros(len(columns), dtype=np.int64), np.full(len(columns), box.shape[2] - 1)
     )
     return columns[item] * box.shape[2] + k
 
 
-def _near_surface(mesh: trimesh.Trimesh, box: _GridBox, tolerance: float) -> np.ndarray:
+def _near_surface(mesh: trimesh.Trimesh, box: GridBox, tolerance: float) -> np.ndarray:
     """Flat local indices (sorted, unique) of a superset of the grid points within
     ``tolerance`` (mm) of the mesh surface: those within it of a triangle's plane and of its
     bounding box, found along each triangle's dominant normal axis (at most about one point
@@ -368,14 +368,14 @@ def _near_surface(mesh: trimesh.Trimesh, box: _GridBox, tolerance: float) -> np.
             np.maximum(centre - half, low[tri, axis]),
             np.minimum(centre + half, high[tri, axis]),
         )
-        row, k = _ragged_range(first, last)
+        row, k = ragged_range(first, last)
         index = np.empty((len(k), 3), dtype=np.int64)
         index[:, axis], index[:, u], index[:, w] = k, cu[row], cw[row]
         found.append(np.ravel_multi_index(tuple(index.T), tuple(box.shape)))
     return np.unique(np.concatenate(found))
 
 
-def _runs(inside: np.ndarray, box: _GridBox) -> np.ndarray:
+def _runs(inside: np.ndarray, box: GridBox) -> np.ndarray:
     """(R, 4) runs ``(i, j, k_first, k_last)`` (global grid indices) of ``True`` along z."""
     step = np.diff(inside.view(np.int8), axis=2, prepend=0, append=0)
     i, j, first = np.nonzero(step == 1)
@@ -383,7 +383,7 @@ def _runs(inside: np.ndarray, box: _GridBox) -> np.ndarray:
     return np.stack([i, j, first, last], axis=1) + box.low[[0, 1, 2, 2]]
 
 
-def _run_points(runs: np.ndarray) -> np.ndarray:
+def run_points(runs: np.ndarray) -> np.ndarray:
     """(N, 3) integer grid points of the union of runs (R, 4), sorted, without duplicates."""
     if len(runs) == 0:
         return np.zeros((0, 3))
@@ -398,7 +398,7 @@ def _run_points(runs: np.ndarray) -> np.ndarray:
     begins = np.ones(len(start), dtype=bool)
     begins[1:] = start[1:] > reach[:-1] + 1
     ends = np.append(begins[1:], True)
-    _, flat = _ragged_range(start[begins], reach[ends])
+    _, flat = ragged_range(start[begins], reach[ends])
     column, k = np.divmod(flat, height)
     i, j = np.divmod(column, rows)
     return np.stack([i, j, k], axis=1) + origin
@@ -406,19 +406,19 @@ def _run_points(runs: np.ndarray) -> np.ndarray:
 
 def grid_points_inside(mesh: trimesh.Trimesh, spacing: float, offset: float = 0.0) -> np.ndarray:
     """(N, 3) points ``spacing * ((i, j, k) + offset)`` (mm) inside the closed ``mesh``, as
-    :func:`_tumour_runs` decides them, sorted and without duplicates; ``offset`` 0.5 gives
+    :func:`tumour_runs` decides them, sorted and without duplicates; ``offset`` 0.5 gives
     the centres of the grid's cells (a face on a grid plane then halves no cell layer)."""
     shift = spacing * offset
     moved = mesh.copy() if shift else mesh
     if shift:
         moved.apply_translation([-shift] * 3)
-    return _run_points(_tumour_runs(moved, spacing)) * spacing + shift
+    return run_points(tumour_runs(moved, spacing)) * spacing + shift
 
 
 def grid_box_size(mesh: trimesh.Trimesh, spacing: float) -> float:
     """Grid points of spacing ``spacing`` (mm) in the bounding box of ``mesh``: the work of
     :func:`grid_points_inside` (a float: it is counted before it is made)."""
-    return _GridBox.around(mesh.bounds, spacing).size
+    return GridBox.around(mesh.bounds, spacing).size
 
 
 def inside_mask(
@@ -426,14 +426,14 @@ def inside_mask(
 ) -> np.ndarray:
     """(nx, ny, nz) bool: whether each grid point ``spacing * (low + (i, j, k))`` (mm; ``low``
     (3,) integer grid coordinates of the first point) lies inside the closed ``mesh``, as
-    :func:`_tumour_runs` (and so ``mesh.contains``) decides; points of the mesh outside the
+    :func:`tumour_runs` (and so ``mesh.contains``) decides; points of the mesh outside the
     box are left out."""
     mask = np.zeros(shape, dtype=bool)
-    runs = _tumour_runs(mesh, spacing) - np.asarray(low, dtype=np.int64)[[0, 1, 2, 2]]
+    runs = tumour_runs(mesh, spacing) - np.asarray(low, dtype=np.int64)[[0, 1, 2, 2]]
     i, j = runs[:, 0], runs[:, 1]
     keep = (i >= 0) & (i < shape[0]) & (j >= 0) & (j < shape[1])
     first = np.maximum(runs[keep, 2], 0)
     last = np.minimum(runs[keep, 3], shape[2] - 1)
-    item, k = _ragged_range(first, last)
+    item, k = ragged_range(first, last)
     mask[i[keep][item], j[keep][item], k] = True
     return mask

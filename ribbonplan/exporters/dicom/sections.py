@@ -20,7 +20,7 @@ from __future__ import annotations
 import numpy as np
 import trimesh
 
-from ribbonplan.geometry.inside import _ragged_range
+from ribbonplan.geometry.inside import ragged_range
 
 #: How far above the slice (mm) the plane cuts the mesh.
 LIFT = 1e-4
@@ -79,7 +79,7 @@ def _crossings(z: np.ndarray, levels: np.ndarray) -> tuple[np.ndarray, np.ndarra
     strictly inside the z range of the triangle with vertex heights ``z`` (T, 3) (mm), as the
     arrays of triangle and plane indices."""
     first, last = _level_range(z, levels)
-    return _ragged_range(first, last)
+    return ragged_range(first, last)
 
 
 def _level_range(z: np.ndarray, levels: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
