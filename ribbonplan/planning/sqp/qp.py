@@ -21,16 +21,50 @@ Lengths are millimetres, angles radians, times seconds.
 from __future__ import annotations
 
 import time
-from typing import TYPE_CHECKING, Protocol
+from typing import Protocol
 
 import clarabel
 import numpy as np
 import scipy.sparse as sp
 
 from ribbonplan.planning.sqp.settings import SQPSettings
+from ribbonplan.planning.terms.linearization import Linearization
+from ribbonplan.planning.terms.step_bounds import LinearConstraints
+from ribbonplan.planning.terms.variables import Layout
 
-if TYPE_CHECKING:
-    from ribbonplan.planning.sqp.model import Model
+
+class Model(Protocol):
+    """What a QP is made of: the convex model of one SQP iteration
+    (:class:`ribbonplan.planning.sqp.model.Model`), read only."""
+
+    @property
+    def layout(self) -> Layout:
+        """The variables."""
+
+    @property
+    def hessian(self) -> np.ndarray:
+        """(n,) the objective's diagonal Hessian."""
+
+    @property
+    def gradient(self) -> np.ndarray:
+        """(n,) the objective's gradient."""
+
+    @property
+    def linear(self) -> LinearConstraints:
+        """The hard linear constraints."""
+
+    @property
+    def terms(self) -> tuple[tuple[str, Linearization, bool], ...]:
+        """(name, linearization, hard) of every constraint."""
+
+    @property
+    def box_scale(self) -> np.ndarray:
+        """(n,) box per column for a box of 1."""
+
+    @property
+    def groups(self) -> int:
+        """Number of penalty groups (slack variables) of the soft terms."""
+
 
 __all__ = ["OSQPQP", "ClarabelQP", "QPSolver", "constraint_rows", "qp_solver"]
 
