@@ -57,9 +57,6 @@ MIN_EXIT_COSINE = 0.05
 #: The one definition of a channel's length, in the words the outputs use.
 LENGTH_DEFINITION = "the centre line's arc length from the entry face to the tip"
 
-#: The command-line option (and field of errors) that gives the transfer tube length.
-TRANSFER_TUBE_OPTION = "--transfer-tube"
-
 
 def check_transfer_tube(transfer_tube: float) -> float:
     """The transfer tube length (mm) as a float: the source's path from the afterloader's
@@ -67,7 +64,7 @@ def check_transfer_tube(transfer_tube: float) -> float:
     implant); 0 means "not given".
 
     Raises:
-        InputError: naming ``--transfer-tube``, unless it is a finite number >= 0.
+        InputError: naming ``transfer_tube``, unless it is a finite number >= 0.
     """
     try:
         value = float(transfer_tube)
@@ -75,7 +72,7 @@ def check_transfer_tube(transfer_tube: float) -> float:
         value = math.nan
     if isinstance(transfer_tube, bool) or not (math.isfinite(value) and value >= 0):
         raise InputError(
-            TRANSFER_TUBE_OPTION, f"must be a finite length >= 0 in mm, got {transfer_tube!r}"
+            "transfer_tube", f"must be a finite length >= 0 in mm, got {transfer_tube!r}"
         )
     return value
 

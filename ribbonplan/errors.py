@@ -49,7 +49,7 @@ class PlanFormatError(InputError):
 
 class WorkLimitError(InputError):
     """The work an input asks for (grid points, sweep samples, ...) is past a documented
-    limit of :mod:`ribbonplan.limits`; the message names the option that changes it."""
+    limit of :mod:`ribbonplan.limits`; the message names the limit that allows more."""
 
 
 class OutputError(RibbonplanError):
@@ -57,7 +57,7 @@ class OutputError(RibbonplanError):
     reverse), or not writable.
 
     Attributes:
-        field: the option or path at fault, e.g. ``--out``.
+        field: the parameter (the command line: its option) or path at fault, e.g. ``out``.
         problem: what is wrong, in words.
     """
 

@@ -9,8 +9,8 @@ The *work limits* bound what an input may ask a command to allocate, estimated b
 allocated: the verifier's cross-sections (``verify``, ``export``), the grid points of the
 tumours' grid (``coverage``, ``dose``) and of the dose grid (``dose --nrrd``), and the
 candidate dwells (``dose``). Past one, the command refuses in one line naming the option that
-changes it (:func:`check_work`); the command line's ``--max-sweep-samples``,
-``--max-grid-points`` and ``--max-dwells`` raise or lower them (:func:`set_work_limits`).
+changes it (:func:`check_work`); :func:`set_work_limits` raises or lowers them (the command
+line's options of the same names).
 """
 
 from __future__ import annotations
@@ -47,7 +47,7 @@ class WorkLimits:
             10^5, 30 times the demo plan's 3,000).
         grid_points: most grid points of the tumours' grid boxes (before the inside test), or
             of the dose grid (about 50 bytes each; 2 x 10^7 is a 0.1 mm grid over a 27 mm cube).
-        dwells: most candidate dwells of ``dose`` in one channel (``--step``; 2 x 10^4, a
+        dwells: most candidate dwells of ``dose`` in one channel (``step``; 2 x 10^4, a
             2.5 mm step along 50 m).
     """
 
@@ -55,13 +55,6 @@ class WorkLimits:
     grid_points: int = 2 * 10**7
     dwells: int = 20000
 
-
-#: The option of the command line that sets each work limit.
-OPTIONS = {
-    "sweep_samples": "--max-sweep-samples",
-    "grid_points": "--max-grid-points",
-    "dwells": "--max-dwells",
-}
 
 _current = WorkLimits()
 
@@ -92,12 +85,12 @@ def check_work(name: str, count: float, field: str, what: str, smaller: str) -> 
         smaller: how to ask for less work, e.g. ``"a coarser coverage.grid"``.
 
     Raises:
-        WorkLimitError: naming ``field``, the estimate, the limit and its option.
+        WorkLimitError: naming ``field``, the estimate and the limit (by its name).
     """
     limit = getattr(_current, name)
     if count > limit:
         raise WorkLimitError(
             field,
             f"needs about {count:.3g} {what}, more than the limit {limit:.3g}; ask for less "
-            f"({smaller}) or raise the limit with {OPTIONS[name]} N",
+            f"({smaller}) or raise the work limit {name}",
         )

@@ -22,8 +22,6 @@ from ribbonplan.errors import InputError
 Item = TypeVar("Item")
 Result = TypeVar("Result")
 
-#: The option (and field of errors) that names the Dask scheduler.
-SCHEDULER_OPTION = "--scheduler"
 #: Seconds to wait for a Dask scheduler to answer.
 SCHEDULER_TIMEOUT = 20.0
 
@@ -55,7 +53,7 @@ def map_ordered(
             order they finish).
 
     Raises:
-        InputError: naming ``--workers`` for a count below 1, or ``--scheduler`` when Dask is
+        InputError: naming ``workers`` for a count below 1, or ``scheduler`` when Dask is
             not installed or the scheduler cannot be reached.
     """
     items = list(items)
@@ -64,7 +62,7 @@ def map_ordered(
         return _map_on_dask(function, items, scheduler, done)
     workers = available_cores() if workers is None else workers
     if workers < 1:
-        raise InputError("--workers", f"must be at least 1, got {workers}")
+        raise InputError("workers", f"must be at least 1, got {workers}")
     if workers == 1 or len(items) <= 1:
         results = []
         for index, item in enumerate(items):
@@ -90,11 +88,11 @@ def _map_on_dask(
         from dask.distributed import Client
         from dask.distributed import as_completed as dask_completed
     except ImportError:
-        raise InputError(SCHEDULER_OPTION, "needs Dask: pip install 'ribbonplan[dask]'") from None
+        raise InputError("scheduler", "needs Dask: pip install 'ribbonplan[dask]'") from None
     try:
         client = Client(scheduler, timeout=SCHEDULER_TIMEOUT)
     except (OSError, TimeoutError, ValueError) as error:
-        raise InputError(SCHEDULER_OPTION, f"cannot reach {scheduler!r}: {error}") from None
+        raise InputError("scheduler", f"cannot reach {scheduler!r}: {error}") from None
     with client:
         futures = client.map(function, items, pure=False)
         index = {future.key: i for i, future in enumerate(futures)}

@@ -1,5 +1,5 @@
 """channels.csv on hand-built plans: numbers, the one length definition, the DICOM lengths with a
-transfer tube, dwell positions along the centre line, and the ``--transfer-tube`` checks.
+transfer tube, dwell positions along the centre line, and the transfer tube's checks.
 
 The expected lengths are worked out from the plans' geometry (arc and straight runs), not from
 the exporter's centre lines. Lengths are millimetres.
@@ -174,9 +174,9 @@ def test_zero_dwell_length_and_twisting_ribbons(no_dwell, tmp_path):
 @pytest.mark.parametrize("value", [-1.0, math.nan, math.inf, "long", None, True])
 def test_unusable_transfer_tube_is_an_input_error(fig8, tmp_path, value):
     _, _, channels = fig8
-    with pytest.raises(InputError, match="--transfer-tube") as error:
+    with pytest.raises(InputError, match=r"^transfer_tube: ") as error:
         write_channel_table(channels, tmp_path / "c.csv", transfer_tube=value)
-    assert error.value.field == "--transfer-tube"
+    assert error.value.field == "transfer_tube"  # the library names its parameter
     assert not (tmp_path / "c.csv").exists()
 
 

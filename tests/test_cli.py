@@ -215,3 +215,14 @@ def test_inspect_and_plan_import_only_what_they_use(tmp_path, command):
     code, loaded = modules_loaded(command, "no-obstacle", *extra)
     assert code == 0 and not loaded & OTHER_COMMANDS, loaded & OTHER_COMMANDS
     assert ("clarabel" in loaded) == (command == "plan")
+
+
+def test_library_parameters_are_named_by_their_options():
+    from ribbonplan.cli.common import flags_of, with_options
+
+    text = "nothing exported (allow_thin_walls exports anyway); or raise the work limit dwells"
+    assert with_options(text, flags_of("allow_thin_walls", "source")) == (
+        "nothing exported (--allow-thin-walls exports anyway); or raise the limit with "
+        "--max-dwells N"
+    )
+    assert with_options("the source model", flags_of("source")) == "the source model"

@@ -461,7 +461,7 @@ def test_dwells_of_another_plan_or_scenario_are_refused(study, tmp_path):
         (dataclasses.replace(dwells, dwells=fewer), "has dwells in 30 channels, the plan has 36"),
         (dataclasses.replace(dwells, dwells=tuple(moved)), "mm off the channel's centre line"),
     ):
-        with pytest.raises(InputError, match="--dwells") as error:
+        with pytest.raises(InputError, match=r"^dwells: ") as error:
             check_dwells(problem, channels, bad)
         assert message in str(error.value)
     # on the command line: one line naming --dwells, exit 1, nothing written
@@ -478,15 +478,15 @@ def test_dwells_of_another_plan_or_scenario_are_refused(study, tmp_path):
 def test_bad_options_and_invalid_plans_write_nothing(fig8, study, tmp_path):
     problem, plan = fig8
     for options, option in (
-        (DicomOptions(voxel=0.0), "--voxel"),
-        (DicomOptions(voxel=0.01), "--voxel"),  # too many voxels
-        (DicomOptions(material_hu=5000), "--material-hu"),
-        (DicomOptions(transfer_tube=-1.0), "--transfer-tube"),
-        (DicomOptions(lumen=50.0), "--lumen"),
-        (DicomOptions(air_kerma=-1.0), "--air-kerma"),  # library callers are checked too
-        (DicomOptions(source="nope"), "--source"),
+        (DicomOptions(voxel=0.0), "voxel"),
+        (DicomOptions(voxel=0.01), "voxel"),  # too many voxels
+        (DicomOptions(material_hu=5000), "material_hu"),
+        (DicomOptions(transfer_tube=-1.0), "transfer_tube"),
+        (DicomOptions(lumen=50.0), "lumen"),
+        (DicomOptions(air_kerma=-1.0), "air_kerma"),  # library callers are checked too
+        (DicomOptions(source="nope"), "source"),
     ):
-        with pytest.raises(InputError, match=option):
+        with pytest.raises(InputError, match=rf"^{option}: "):  # its parameter
             export_dicom(problem, plan, tmp_path / "out", options=options)
     plan_file = str(study["out"].parent / "plan.json")
     code, err = run_cli(

@@ -358,7 +358,7 @@ def test_unusable_lumen_is_refused_by_the_profile(lumen):
 
 def test_lumen_wider_than_the_bends_is_an_input_error(twisted, tmp_path):
     problem, plan = twisted
-    with pytest.raises(InputError, match="--lumen"):
+    with pytest.raises(InputError, match=r"^lumen: "):
         export_plan(problem, plan, tmp_path / "out", Printing(lumen=25.0))
     assert not (tmp_path / "out").exists()
 

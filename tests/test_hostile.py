@@ -193,13 +193,13 @@ def test_dose_grid_and_dwell_limits(files, tmp_path, capsys, limits):
     from ribbonplan.dose.grid import grid_axes
     from ribbonplan.errors import WorkLimitError
 
-    with pytest.raises(WorkLimitError, match="--max-grid-points"):
+    with pytest.raises(WorkLimitError, match=r"raise the work limit grid_points$"):
         grid_axes([[0, 0, 0], [100, 100, 100]], 0.01)
     line = np.array([[0.0, 0.0, 0.0], [0.0, 0.0, 20.0]])
     with pytest.raises(WorkLimitError, match=r"^step: needs about"):
         candidate_positions(line, 2.5, 15.0, 1e-9)
     limits(dwells=3)
-    with pytest.raises(WorkLimitError, match="--max-dwells"):
+    with pytest.raises(WorkLimitError, match=r"raise the work limit dwells$"):
         candidate_positions(line, 2.5, 15.0, 2.5)
 
 

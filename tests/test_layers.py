@@ -4,6 +4,7 @@ from units in lower layers (function-level and type-checking imports included)."
 from __future__ import annotations
 
 import ast
+import re
 from pathlib import Path
 
 import ribbonplan
@@ -116,3 +117,30 @@ def test_no_module_level_import_cycle():
         if module not in state:
             visit(module, [module])
     assert cycles == []
+
+
+def test_no_string_outside_the_command_line_names_an_option():
+    """The library names its own parameters (``voxel``, ``transfer_tube``); only ``cli/``
+    maps them to options. Docstrings, which may show a command line, are not counted."""
+    found = []
+    for path in sorted(PACKAGE.rglob("*.py")):
+        if path.relative_to(PACKAGE).parts[0] == "cli":
+            continue
+        tree = ast.parse(path.read_text())
+        docstrings = {
+            id(node.body[0].value)
+            for node in ast.walk(tree)
+            if isinstance(node, (ast.Module, ast.ClassDef, ast.FunctionDef, ast.AsyncFunctionDef))
+            and node.body
+            and isinstance(node.body[0], ast.Expr)
+            and isinstance(node.body[0].value, ast.Constant)
+        }
+        for node in ast.walk(tree):
+            if (
+                isinstance(node, ast.Constant)
+                and isinstance(node.value, str)
+                and id(node) not in docstrings
+                and re.search(r"(?<![\w-])--[a-z]", node.value)
+            ):
+                found.append(f"{path.relative_to(PACKAGE)}:{node.lineno}: {node.value[:60]!r}")
+    assert found == []

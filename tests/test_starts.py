@@ -68,10 +68,10 @@ def test_map_ordered_on_a_dask_cluster(cluster):
 
 
 def test_bad_worker_count_and_unreachable_scheduler(monkeypatch):
-    with pytest.raises(InputError, match="--workers"):
+    with pytest.raises(InputError, match=r"^workers: "):
         parallel.map_ordered(square, range(3), workers=0)
     monkeypatch.setattr(parallel, "SCHEDULER_TIMEOUT", 1.0)
-    with pytest.raises(InputError, match=r"--scheduler.*cannot reach"):
+    with pytest.raises(InputError, match=r"^scheduler: cannot reach"):
         parallel.map_ordered(square, range(3), scheduler="tcp://127.0.0.1:9")
 
 

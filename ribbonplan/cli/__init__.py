@@ -38,9 +38,9 @@ from importlib import import_module
 from ribbonplan import __version__
 from ribbonplan.errors import InputError, RibbonplanError
 from ribbonplan.io.builtin import builtin_scenarios
-from ribbonplan.limits import OPTIONS, WorkLimits, set_work_limits, work_limits
+from ribbonplan.limits import WorkLimits, set_work_limits, work_limits
 
-from .common import EXIT_BAD_INPUT
+from .common import EXIT_BAD_INPUT, WORK_LIMIT_FLAGS, with_options
 
 #: Every command, with its one-line help; ``ribbonplan.cli.<command>`` implements it.
 COMMANDS: dict[str, str] = {
@@ -89,7 +89,7 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:
 def _work_limit_arguments(parser: argparse.ArgumentParser) -> None:
     """``--max-sweep-samples``, ``--max-grid-points``, ``--max-dwells`` (ribbonplan.limits)."""
     defaults = WorkLimits()
-    for name, option in OPTIONS.items():
+    for name, option in WORK_LIMIT_FLAGS.items():
         parser.add_argument(
             option,
             type=int,
@@ -102,7 +102,7 @@ def _work_limit_arguments(parser: argparse.ArgumentParser) -> None:
 def _set_work_limits(args: argparse.Namespace) -> None:
     """Apply the work-limit options given; :class:`InputError` for a count below 1."""
     given = {}
-    for name, option in OPTIONS.items():
+    for name, option in WORK_LIMIT_FLAGS.items():
         value = getattr(args, option.removeprefix("--").replace("-", "_"), None)
         if value is not None and value < 1:
             raise InputError(option, f"must be a count >= 1, got {value}")
@@ -116,10 +116,12 @@ def one_line(text: str) -> str:
 
 
 def _with_flag(error: RibbonplanError, flags: dict[str, str]) -> RibbonplanError:
-    """``error`` naming the option of ``flags`` where it names a library parameter."""
-    if isinstance(error, InputError) and error.field in flags:
-        return InputError(flags[error.field], error.problem, error.file)
-    return error
+    """``error`` naming options where it names library parameters: its field when ``flags``
+    holds it, and its words as :func:`~.common.with_options` puts them."""
+    if not isinstance(error, InputError):
+        return error
+    field = flags.get(error.field, error.field)
+    return type(error)(field, with_options(error.problem, flags), error.file)
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import re
 from collections.abc import Iterable
 from contextlib import contextmanager
 from pathlib import Path
@@ -26,6 +27,64 @@ EXIT_LIMITS_MISSED = 6
 
 #: Width of the output when it goes to a file or a pipe: wide enough that no table is cut.
 PIPED_WIDTH = 1000
+
+
+#: The option of every library parameter an error may name: its field
+#: (:attr:`ribbonplan.errors.InputError.field`) or, for a name with an underscore, its words.
+#: Each command's ``FLAGS`` (:func:`flags_of`) holds those of its own options.
+PARAMETER_FLAGS = {
+    "air_kerma": "--air-kerma",
+    "allow_thin_walls": "--allow-thin-walls",
+    "calibration_date": "--calibration-date",
+    "dwells": "--dwells",
+    "entry": "--entry",
+    "implant": "--implant",
+    "lumen": "--lumen",
+    "machine": "--machine",
+    "material_hu": "--material-hu",
+    "min_dwell_time": "--min-dwell-time",
+    "min_v100": "--min-v100",
+    "obstacles": "--obstacle",
+    "organs": "--organ",
+    "prescription": "--prescription",
+    "scheduler": "--scheduler",
+    "soft_organs": "--soft-organs",
+    "source": "--source",
+    "source_date": "--source-date",
+    "step": "--step",
+    "tip_offset": "--tip-offset",
+    "transfer_tube": "--transfer-tube",
+    "treatment_date": "--treatment-date",
+    "tumours": "--tumour",
+    "voxel": "--voxel",
+    "workers": "--workers",
+}
+
+
+#: The option that sets each work limit of :class:`ribbonplan.limits.WorkLimits`.
+WORK_LIMIT_FLAGS = {
+    "sweep_samples": "--max-sweep-samples",
+    "grid_points": "--max-grid-points",
+    "dwells": "--max-dwells",
+}
+
+
+def with_options(text: str, flags: dict[str, str]) -> str:
+    """A library's message ``text`` in the command line's words: every parameter of
+    ``flags`` with an underscore in its name named by its option, and a work limit (``the
+    work limit grid_points``) by its option."""
+    for name, flag in WORK_LIMIT_FLAGS.items():
+        text = text.replace(f"the work limit {name}", f"the limit with {flag} N")
+    for name, flag in flags.items():
+        if "_" in name:
+            text = re.sub(rf"(?<![\w.]){re.escape(name)}(?!\w)", flag, text)
+    return text
+
+
+def flags_of(*names: str) -> dict[str, str]:
+    """The options of the parameters ``names`` (:data:`PARAMETER_FLAGS`), a command's
+    ``FLAGS``."""
+    return {name: PARAMETER_FLAGS[name] for name in names}
 
 
 def stdout_console() -> Console:

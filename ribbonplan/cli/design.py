@@ -16,6 +16,7 @@ from ribbonplan.design.output import output_names, write_design
 from .common import (
     EXIT_OK,
     check_output,
+    flags_of,
     load_problem,
     naming_file,
     number_option,
@@ -23,6 +24,9 @@ from .common import (
     stdout_console,
 )
 from .dose import refuse_missed
+
+#: The options of the library parameters its errors may name.
+FLAGS = flags_of("workers", "scheduler")
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

@@ -32,6 +32,7 @@ from .common import (
     EXIT_NOT_SOLVED,
     EXIT_OK,
     check_output,
+    flags_of,
     load_plan,
     load_problem,
     naming_plan,
@@ -41,6 +42,20 @@ from .common import (
 from .report import print_report
 
 log = logging.getLogger("ribbonplan")
+
+
+#: The options of the library parameters its errors may name.
+FLAGS = flags_of(
+    "dwells",
+    "voxel",
+    "material_hu",
+    "source_date",
+    "machine",
+    "lumen",
+    "transfer_tube",
+    "source",
+    "air_kerma",
+)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

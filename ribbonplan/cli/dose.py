@@ -30,6 +30,7 @@ from .common import (
     EXIT_LIMITS_MISSED,
     EXIT_OK,
     check_output,
+    flags_of,
     load_plan,
     load_problem,
     naming_file,
@@ -53,18 +54,18 @@ WEIGHT_OPTIONS = {
 
 #: The flag of every parameter of :class:`ribbonplan.evaluation.dose.DoseOptions` that an
 #: error may name.
-FLAGS = {
-    "source": "--source",
-    "prescription": "--prescription",
-    "air_kerma": "--air-kerma",
-    "step": "--step",
-    "tip_offset": "--tip-offset",
-    "min_dwell_time": "--min-dwell-time",
-    "calibration_date": "--calibration-date",
-    "treatment_date": "--treatment-date",
-    "min_v100": "--min-v100",
-    **{f"weights.{name}": flag for name, (flag, _) in WEIGHT_OPTIONS.items()},
-}
+FLAGS = flags_of(
+    "source",
+    "prescription",
+    "air_kerma",
+    "step",
+    "tip_offset",
+    "min_dwell_time",
+    "calibration_date",
+    "treatment_date",
+    "min_v100",
+    "soft_organs",
+) | {f"weights.{name}": flag for name, (flag, _) in WEIGHT_OPTIONS.items()}
 
 
 class LimitsMissedError(RibbonplanError):

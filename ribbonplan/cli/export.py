@@ -18,15 +18,21 @@ from .common import (
     EXIT_NOT_SOLVED,
     EXIT_OK,
     check_output,
+    flags_of,
     load_plan,
     load_problem,
     naming_plan,
     scenario_arguments,
     stdout_console,
+    with_options,
 )
 from .report import print_export_report, print_report
 
 log = logging.getLogger("ribbonplan")
+
+
+#: The options of the library parameters its errors may name.
+FLAGS = flags_of("lumen", "transfer_tube", "allow_thin_walls")
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -86,7 +92,7 @@ def run(args: argparse.Namespace) -> int:
         console.print("nothing exported: the plan breaks the rules above", markup=False)
         return EXIT_INVALID_PLAN
     except ThinWallError as error:
-        print(f"ribbonplan export: error: {error}", file=sys.stderr)
+        print(f"ribbonplan export: error: {with_options(str(error), FLAGS)}", file=sys.stderr)
         return EXIT_NOT_PRINTABLE
     print_export_report(exported, console)
     for name in exported.skipped:

@@ -11,7 +11,10 @@ from ribbonplan.errors import InputError
 from ribbonplan.io.dicom_import import Request, import_study
 from ribbonplan.io.files import check_output_path
 
-from .common import EXIT_OK, stdout_console
+from .common import EXIT_OK, flags_of, stdout_console
+
+#: The options of the library parameters its errors may name.
+FLAGS = flags_of("entry", "implant", "tumours", "organs", "obstacles")
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

@@ -25,6 +25,7 @@ from .common import (
     EXIT_NOT_SOLVED,
     EXIT_OK,
     check_output,
+    flags_of,
     load_problem,
     number_option,
     planner_console,
@@ -34,6 +35,9 @@ from .common import (
     warn_if_not_printable,
     write_and_summarise,
 )
+
+#: The options of the library parameters its errors may name.
+FLAGS = flags_of("workers", "scheduler")
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

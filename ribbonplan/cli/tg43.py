@@ -20,10 +20,14 @@ from ribbonplan.errors import InputError
 from ribbonplan.io.files import check_output_path, write_atomically
 from ribbonplan.reading import read_text
 
-from .common import EXIT_OK
+from .common import EXIT_OK, flags_of
 
 COLUMNS = ("z_cm", "y_cm")
 DOSE_COLUMN = "dose_rate_cGy_per_h_per_U"
+
+
+#: The options of the library parameters its errors may name.
+FLAGS = flags_of("source")
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

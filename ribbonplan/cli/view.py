@@ -21,7 +21,10 @@ from ribbonplan.exporters.view import (
 from ribbonplan.io.files import write_atomically
 from ribbonplan.problem import Problem
 
-from .common import EXIT_OK, check_output, load_plan, load_problem, scenario_arguments
+from .common import EXIT_OK, check_output, flags_of, load_plan, load_problem, scenario_arguments
+
+#: The options of the library parameters its errors may name.
+FLAGS = flags_of("dwells", "lumen")
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

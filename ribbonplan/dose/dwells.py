@@ -197,24 +197,24 @@ class DwellPlan:
 
 
 def check_source(source: str, air_kerma: float) -> None:
-    """:class:`InputError` naming ``--air-kerma`` or ``--source`` unless the air-kerma
+    """:class:`InputError` naming ``air_kerma`` or ``source`` unless the air-kerma
     strength (U) is a finite number > 0 and ``source`` a shipped source's id."""
     if not (math.isfinite(air_kerma) and air_kerma > 0):
-        raise InputError("--air-kerma", f"must be a finite number > 0 in U, got {air_kerma!r}")
+        raise InputError("air_kerma", f"must be a finite number > 0 in U, got {air_kerma!r}")
     try:
         load_source(source)
     except InputError as error:
-        raise InputError("--source", error.problem) from None
+        raise InputError("source", error.problem) from None
 
 
 def check_dwells(problem: Problem, channels: list[Channel], dwells: DwellPlan) -> None:
-    """Raise InputError (field ``--dwells``) unless ``dwells`` belongs to this scenario and
+    """Raise InputError (field ``dwells``) unless ``dwells`` belongs to this scenario and
     plan: the scenario's name, a dwell in every channel and none elsewhere, and every dwell
     position within :data:`DWELL_TOLERANCE` mm of its channel's centre line."""
     from ribbonplan.channels import arc_positions, points_at  # geometry: not at import time
 
     if dwells.scenario != problem.name:
-        raise InputError("--dwells", f"is for scenario {dwells.scenario!r}, not {problem.name!r}")
+        raise InputError("dwells", f"is for scenario {dwells.scenario!r}, not {problem.name!r}")
     mine = {(c.ribbon, c.index): c for c in channels}
     theirs = {(d.ribbon, d.channel) for d in dwells.dwells}
     if theirs != set(mine):
@@ -223,7 +223,7 @@ def check_dwells(problem: Problem, channels: list[Channel], dwells: DwellPlan) -
             f"; e.g. {stray[0][0]}[{stray[0][1]}] is not a channel of the plan" if stray else ""
         )
         raise InputError(
-            "--dwells",
+            "dwells",
             f"has dwells in {len(theirs)} channels, the plan has {len(mine)} channels{detail}",
         )
     for key, channel in mine.items():
@@ -232,7 +232,7 @@ def check_dwells(problem: Problem, channels: list[Channel], dwells: DwellPlan) -
         gap = float(np.max(np.linalg.norm(points - along, axis=1)))
         if gap > DWELL_TOLERANCE:
             raise InputError(
-                "--dwells",
+                "dwells",
                 f"a dwell of {channel.title} lies {gap:.3f} mm off the channel's centre line "
                 f"(more than {DWELL_TOLERANCE} mm): the dwells are of another plan",
             )

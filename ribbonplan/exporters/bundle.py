@@ -103,7 +103,7 @@ class ThinWallError(RibbonplanError):
         others = f" ({len(walls) - 1} more walls below it)" if len(walls) > 1 else ""
         super().__init__(
             f"the wall {thinnest.describe()} is {thinnest.thickness:.3f} mm, less than "
-            f"min_wall {min_wall:g} mm{others}; nothing exported (--allow-thin-walls exports "
+            f"min_wall {min_wall:g} mm{others}; nothing exported (allow_thin_walls exports "
             "anyway)"
         )
 

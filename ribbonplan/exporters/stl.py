@@ -142,16 +142,16 @@ def ribbon_solids(solids: list[trimesh.Trimesh]) -> trimesh.Trimesh:
 
 
 def check_lumen(problem: Problem, lumen: float) -> None:
-    """Raise InputError (field ``--lumen``) unless ``lumen`` is a diameter the channels can
+    """Raise InputError (field ``lumen``) unless ``lumen`` is a diameter the channels can
     be swept with: finite, at least :data:`~ribbonplan.limits.MIN_LUMEN` and below the smallest
     bend diameter ``2 / max_curvature``.
     """
     if not (math.isfinite(lumen) and lumen >= MIN_LUMEN):
-        raise InputError("--lumen", f"must be a diameter of at least {MIN_LUMEN} mm, got {lumen}")
+        raise InputError("lumen", f"must be a diameter of at least {MIN_LUMEN} mm, got {lumen}")
     bend = 1.0 / problem.limits.max_curvature
     if corner_radius(lumen) >= bend:
         raise InputError(
-            "--lumen",
+            "lumen",
             f"{lumen:g} mm is too wide for channels bending at radius {bend:g} mm "
             "(the tube would fold into itself)",
         )

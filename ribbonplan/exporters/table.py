@@ -10,7 +10,7 @@ coordinates; numbers with 4 decimals), in this order:
   (0-based, along the ribbon's binormal) and both as ``ribbon[index]``;
 - ``length_mm``: *the* channel length, the centre line's arc length from the entry face (the
   entry-plane crossing) to the tip;
-- ``transfer_tube_mm``: the transfer tube length given (``--transfer-tube``; 0: not given), the
+- ``transfer_tube_mm``: the transfer tube length given (``transfer_tube``; 0: not given), the
   source's path from the afterloader's reference point to the entry face;
 - ``inner_length_mm``: ``transfer_tube_mm + length_mm``, from the afterloader to the tip
   (DICOM Channel Inner Length, 300A,0272);
@@ -88,7 +88,7 @@ def channel_rows(channels: list[Channel], transfer_tube: float = 0.0) -> list[di
     """The rows of ``channels.csv``, one per channel, keyed by :data:`COLUMNS`.
 
     Raises:
-        InputError: naming ``--transfer-tube``, unless ``transfer_tube`` (mm) is finite, >= 0.
+        InputError: naming ``transfer_tube``, unless ``transfer_tube`` (mm) is finite, >= 0.
     """
     transfer_tube = check_transfer_tube(transfer_tube)
     return [channel_row(channel, transfer_tube) for channel in channels]
@@ -99,7 +99,7 @@ def write_channel_table(channels: list[Channel], path: Path, transfer_tube: floa
     (mm, 0: not given) is added to every channel's inner and effective length.
 
     Raises:
-        InputError: naming ``--transfer-tube``, unless it is finite and >= 0 (nothing written).
+        InputError: naming ``transfer_tube``, unless it is finite and >= 0 (nothing written).
     """
     rows = channel_rows(channels, transfer_tube)
     with path.open("w", newline="", encoding="utf-8") as stream:

@@ -125,7 +125,7 @@ def flat_entry(implant: trimesh.Trimesh) -> dict[str, Any]:
     :data:`ENTRY_MARGIN`, its normal the face's (outward).
 
     Raises:
-        InputError: naming ``--entry``, when the implant has no flat face.
+        InputError: naming ``entry``, when the implant has no flat face.
     """
     normals, centres, areas = implant.face_normals, implant.triangles_center, implant.area_faces
     best = None
@@ -140,14 +140,14 @@ def flat_entry(implant: trimesh.Trimesh) -> dict[str, Any]:
         if best is None or area > best[0]:
             best = (area, direction, plane)
     if best is None or best[0] <= 0:
-        raise InputError("--entry", "the implant has no flat face: give --entry disk:...")
+        raise InputError("entry", "the implant has no flat face: give the entry as a disk")
     _, normal, plane = best
     centre = (areas[plane][:, None] * centres[plane]).sum(axis=0) / areas[plane].sum()
     edges = trimesh.Trimesh(implant.vertices, implant.faces[plane], process=False).outline()
     rim = np.vstack([entity.discrete(edges.vertices) for entity in edges.entities])
     radius = float(np.linalg.norm(rim - centre, axis=1).min()) - ENTRY_MARGIN
     if radius <= 0:
-        raise InputError("--entry", "the implant's flat face is too small for an entry region")
+        raise InputError("entry", "the implant's flat face is too small for an entry region")
     return {"disk": {"center": _floats(centre), "normal": _floats(normal), "radius": radius}}
 
 
@@ -162,7 +162,7 @@ def disk_entry(text: str) -> dict[str, Any]:
     except ValueError:
         values = []
     if not text.startswith("disk:") or len(values) != 7 or not all(map(math.isfinite, values)):
-        raise InputError("--entry", f"must be auto or disk:CX,CY,CZ,NX,NY,NZ,R, got {text!r}")
+        raise InputError("entry", f"must be auto or disk:CX,CY,CZ,NX,NY,NZ,R, got {text!r}")
     return {"disk": {"center": values[:3], "normal": values[3:6], "radius": values[6]}}
 
 
@@ -218,22 +218,22 @@ def _shapes(
             files.append({"mesh": {"path": file}})
         return (files[0] if len(files) == 1 else {"union": files}), parts
 
-    implant, parts = shape(request.implant, "--implant", "implant")
+    implant, parts = shape(request.implant, "implant", "implant")
     if len(parts) > 1:
         raise InputError(
-            "--implant", f"ROI {request.implant!r} has {len(parts)} separate parts, not one"
+            "implant", f"ROI {request.implant!r} has {len(parts)} separate parts, not one"
         )
     found: dict[str, Any] = {"implant": implant}
     found["tumors"] = [
-        shape(n, "--tumour", f"tumour-{i + 1}")[0] for i, n in enumerate(request.tumours)
+        shape(n, "tumours", f"tumour-{i + 1}")[0] for i, n in enumerate(request.tumours)
     ]
     found["organs"] = [
-        {"name": n, "shape": shape(n, "--organ", _slug(n, i))[0]}
+        {"name": n, "shape": shape(n, "organs", _slug(n, i))[0]}
         | ({} if d is None else {"d2cc": d})
         for i, (n, d) in enumerate(request.organs)
     ]
     found["obstacles"] = [
-        shape(n, "--obstacle", f"obstacle-{i + 1}")[0] for i, n in enumerate(request.obstacles)
+        shape(n, "obstacles", f"obstacle-{i + 1}")[0] for i, n in enumerate(request.obstacles)
     ]
     return found, parts[0]
 

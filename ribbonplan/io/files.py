@@ -99,7 +99,8 @@ def check_output_path(
 
     Args:
         target: the file (or, with ``folder``, the folder) to write.
-        field: the option that named it, e.g. ``--out``, for the message.
+        field: the parameter that named it (the command line: its option), e.g. ``out``, for
+            the message.
         folder: ``target`` is a folder of outputs (``export``, ``dose``...), else one file.
         inputs: the command's input files (scenario, plan, meshes): none may be written over.
         writes: for a folder, the names of the entries it will write into it (a trailing

@@ -143,20 +143,20 @@ def check_options(options: DicomOptions) -> None:
     a material HU outside :data:`HU_RANGE`, a bad transfer tube length, an air-kerma strength
     that is not a finite number > 0 or an unknown source."""
     if not (math.isfinite(options.voxel) and options.voxel > 0):
-        raise InputError("--voxel", f"must be a finite length > 0 in mm, got {options.voxel!r}")
+        raise InputError("voxel", f"must be a finite length > 0 in mm, got {options.voxel!r}")
     low, high = HU_RANGE
     if not low <= options.material_hu <= high:
         raise InputError(
-            "--material-hu", f"must be an integer in [{low}, {high}] HU, got {options.material_hu}"
+            "material_hu", f"must be an integer in [{low}, {high}] HU, got {options.material_hu}"
         )
     check_transfer_tube(options.transfer_tube)
     check_source(options.source, options.air_kerma)
     if options.source_date is not None:
-        parse_moment(options.source_date, "--source-date")
+        parse_moment(options.source_date, "source_date")
     machine = options.machine
     if not 0 < len(machine) <= 16 or "\\" in machine or not machine.isprintable():
         raise InputError(
-            "--machine",
+            "machine",
             f"must be 1 to 16 printable characters without a backslash, got {machine!r}",
         )
 
@@ -214,12 +214,12 @@ def export_dicom(
 
 def _ct(rois: list[Roi], options: DicomOptions, study: Study) -> tuple[CTVolume, list[Dataset]]:
     """The synthetic CT over every ROI (the implant first) and its images; InputError naming
-    ``--voxel`` when it would have more than :data:`MAX_VOXELS` voxels."""
+    ``voxel`` when it would have more than :data:`MAX_VOXELS` voxels."""
     box = ct_box([roi.mesh for roi in rois], options.voxel)
     count = math.prod(box[1])
     if count > MAX_VOXELS:
         raise InputError(
-            "--voxel", f"{options.voxel:g} mm gives {count:,} voxels, more than {MAX_VOXELS:,}"
+            "voxel", f"{options.voxel:g} mm gives {count:,} voxels, more than {MAX_VOXELS:,}"
         )
     lumens = [roi.mesh for roi in rois if roi.kind == "BRACHY_CHANNEL"]
     volume = synthetic_ct(rois[0].mesh, lumens, box, options.voxel, options.material_hu)

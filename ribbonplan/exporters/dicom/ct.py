@@ -29,7 +29,7 @@ MARGIN = 5.0
 AIR_HU, WATER_HU = -1000, 0
 #: Default HU of the printing material: a typical value for solid photopolymer resins, whose
 #: measured CT numbers lie roughly between +100 and +300 HU depending on the resin and the
-#: scanner (``--material-hu`` sets the printer's own).
+#: scanner (``DicomOptions.material_hu`` sets the printer's own).
 DEFAULT_MATERIAL_HU = 120
 
 

@@ -5,7 +5,7 @@ planning system and an afterloader read them (PS3.3 C.8.8.15):
 
 - its **dwell positions** as the control points (Brachy Control Point Sequence, 300A,02D0): the
   positions on the step grid from the distal-most one (``tip_offset`` from the channel's
-  closed end) to the last one of the dwell segment, those of ``--dwells`` when given, each a
+  closed end) to the last one of the dwell segment, those of the dwell plan when given, each a
   pair of control points (arrival and departure) whose Cumulative Time Weights (s) differ by
   the dwell time there; Control Point Relative Position (300A,02D2) is the distance (mm) from
   the distal-most dwell position, Control Point Orientation (300A,0412) the source's axis
