@@ -33,11 +33,11 @@ check it against the catheter's and the afterloader's specifications.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
 
+from ribbonplan import checks
 from ribbonplan.errors import InputError
 from ribbonplan.geometry.entry import EntryRegion
 from ribbonplan.geometry.ribbon import RibbonSpec, dense_sweep, dwell_points
@@ -66,15 +66,7 @@ def check_transfer_tube(transfer_tube: float) -> float:
     Raises:
         InputError: naming ``transfer_tube``, unless it is a finite number >= 0.
     """
-    try:
-        value = float(transfer_tube)
-    except (TypeError, ValueError):
-        value = math.nan
-    if isinstance(transfer_tube, bool) or not (math.isfinite(value) and value >= 0):
-        raise InputError(
-            "transfer_tube", f"must be a finite length >= 0 in mm, got {transfer_tube!r}"
-        )
-    return value
+    return checks.at_least(transfer_tube, 0.0, "transfer_tube", "mm")
 
 
 def arc_lengths(polyline: np.ndarray) -> np.ndarray:

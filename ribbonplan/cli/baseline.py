@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import argparse
 
+from ribbonplan import checks
 from ribbonplan.errors import InputError, ScenarioError
 from ribbonplan.evaluation.baseline import (
     BASELINE_METHODS,
@@ -22,7 +23,6 @@ from .common import (
     EXIT_OK,
     check_output,
     load_problem,
-    number_option,
     planner_console,
     planner_progress,
     quiet_argument,
@@ -72,7 +72,7 @@ def run(args: argparse.Namespace) -> int:
     ``garg``); exit 4 when a channel is not solved. A derived scenario that does not load (a
     ``garg`` group that does not fit the implant) is an input error naming the field."""
     problem = load_problem(args)
-    number_option("--time-limit", args.time_limit, "s")
+    checks.positive(args.time_limit, "--time-limit", "s")
     check_output(args, problem, args.out, folder=True, writes=baseline_names(problem, args.method))
     console, show_progress = planner_console(args)
     with planner_progress(console, enabled=show_progress) as (progress, _):

@@ -5,7 +5,6 @@ progress display, and writing a verified plan."""
 from __future__ import annotations
 
 import argparse
-import math
 import re
 from collections.abc import Iterable
 from contextlib import contextmanager
@@ -211,20 +210,6 @@ def check_output(
 
 def _plan_inputs(args: argparse.Namespace) -> list[Path]:
     return [Path(args.plan)] if getattr(args, "plan", None) else []
-
-
-def number_option(
-    option: str, value: float, unit: str, *, minimum: float = 0.0, allow_minimum: bool = False
-) -> float:
-    """``value`` of ``option`` when it is finite and above ``minimum`` (or equal to it, with
-    ``allow_minimum``); else an :class:`InputError` naming the option and its unit."""
-    low_ok = value >= minimum if allow_minimum else value > minimum
-    if not (math.isfinite(value) and low_ok):
-        relation = ">=" if allow_minimum else ">"
-        raise InputError(
-            option, f"must be a finite number {relation} {minimum:g} {unit}, got {value!r}"
-        )
-    return value
 
 
 def warn_if_not_printable(problem: Problem, console: Console) -> None:

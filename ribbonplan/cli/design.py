@@ -10,6 +10,7 @@ import argparse
 import sys
 from pathlib import Path
 
+from ribbonplan import checks
 from ribbonplan.design import DesignOptions, design
 from ribbonplan.design.output import output_names, write_design
 
@@ -19,7 +20,6 @@ from .common import (
     flags_of,
     load_problem,
     naming_file,
-    number_option,
     quiet_argument,
     stdout_console,
 )
@@ -72,9 +72,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Design, refuse missed limits, write the folder, summarise."""
-    number_option("--time-limit", args.time_limit, "s")
+    checks.positive(args.time_limit, "--time-limit", "s")
     if args.workers is not None and args.workers < 1:
-        number_option("--workers", args.workers, "processes", minimum=1, allow_minimum=True)
+        checks.at_least(args.workers, 1, "--workers", "processes")
     problem = load_problem(args, design=True)
     check_output(args, problem, args.out, folder=True, writes=output_names(problem.name))
     options = DesignOptions(

@@ -4,9 +4,9 @@ Structure Set as a scenario for ``ribbonplan design`` (:mod:`ribbonplan.io.dicom
 from __future__ import annotations
 
 import argparse
-import math
 from pathlib import Path
 
+from ribbonplan import checks
 from ribbonplan.errors import InputError
 from ribbonplan.io.dicom_import import Request, import_study
 from ribbonplan.io.files import check_output_path
@@ -70,13 +70,7 @@ def organ(text: str) -> tuple[str, float | None]:
     name, _, limit = text.rpartition(":") if ":" in text else (text, "", "")
     if not limit:
         return text, None
-    try:
-        value = float(limit)
-    except ValueError:
-        value = math.nan
-    if not (math.isfinite(value) and value > 0):
-        raise InputError("--organ", f"the D2cc limit of {text!r} must be a number > 0 in Gy")
-    return name, value
+    return name, checks.positive(limit, f"--organ {text}", "Gy")
 
 
 def run(args: argparse.Namespace) -> int:

@@ -7,6 +7,7 @@ from __future__ import annotations
 import argparse
 from typing import TYPE_CHECKING
 
+from ribbonplan import checks
 from ribbonplan.errors import InputError
 from ribbonplan.pipeline import INITS, STAGES
 from ribbonplan.pipeline import run as run_pipeline
@@ -27,7 +28,6 @@ from .common import (
     check_output,
     flags_of,
     load_problem,
-    number_option,
     planner_console,
     planner_progress,
     quiet_argument,
@@ -150,7 +150,7 @@ def run(args: argparse.Namespace) -> int:
     """Plan, verify, write atomically, summarise; exit 4 when a ribbon is not solved."""
     problem = load_problem(args)
     check_output(args, problem, args.out)
-    number_option("--time-limit", args.time_limit, "s")
+    checks.positive(args.time_limit, "--time-limit", "s")
     try:
         settings = RRTSettings(
             seed=args.seed,

@@ -8,10 +8,10 @@ means its midnight. Both dates give a UTC offset or neither does.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from datetime import datetime
 
+from ribbonplan import checks
 from ribbonplan.errors import InputError
 
 SECONDS_PER_DAY = 86400.0
@@ -77,6 +77,5 @@ def calibration(
         raise InputError(
             "treatment_date", f"{treatment_date} is before the calibration date {date}"
         )
-    if not (math.isfinite(half_life_days) and half_life_days > 0):
-        raise InputError("half_life_days", f"must be a positive number, got {half_life_days!r}")
+    checks.positive(half_life_days, "half_life_days", "days")
     return Calibration(float(air_kerma), str(date), str(treatment_date), float(half_life_days))

@@ -23,6 +23,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import ArrayLike
 
+from ribbonplan import checks
 from ribbonplan.errors import InputError
 from ribbonplan.limits import check_work
 from ribbonplan.reading import read_data
@@ -66,8 +67,7 @@ def candidate_positions(
         first); (m, 3) points on the centre line (mm); (m, 3) unit tangents pointing towards
         the tip.
     """
-    if not (math.isfinite(step) and step > 0):
-        raise InputError("step", f"must be a finite length > 0 in mm, got {step!r}")
+    step = checks.positive(step, "step", "mm")
     count = math.floor((dwell_length - first_from_tip + END_SLACK) / step) + 1
     check_work("dwells", count, "step", "candidate dwells in one channel", "a larger step")
     arc = first_from_tip + step * np.arange(max(count, 1))
@@ -199,8 +199,7 @@ class DwellPlan:
 def check_source(source: str, air_kerma: float) -> None:
     """:class:`InputError` naming ``air_kerma`` or ``source`` unless the air-kerma
     strength (U) is a finite number > 0 and ``source`` a shipped source's id."""
-    if not (math.isfinite(air_kerma) and air_kerma > 0):
-        raise InputError("air_kerma", f"must be a finite number > 0 in U, got {air_kerma!r}")
+    checks.positive(air_kerma, "air_kerma", "U")
     try:
         load_source(source)
     except InputError as error:

@@ -16,6 +16,7 @@ import manifold3d
 import numpy as np
 import trimesh
 
+from ribbonplan import checks
 from ribbonplan.channels import Channel
 from ribbonplan.errors import InputError
 from ribbonplan.geometry.entry import EntryRegion
@@ -146,8 +147,7 @@ def check_lumen(problem: Problem, lumen: float) -> None:
     be swept with: finite, at least :data:`~ribbonplan.limits.MIN_LUMEN` and below the smallest
     bend diameter ``2 / max_curvature``.
     """
-    if not (math.isfinite(lumen) and lumen >= MIN_LUMEN):
-        raise InputError("lumen", f"must be a diameter of at least {MIN_LUMEN} mm, got {lumen}")
+    lumen = checks.at_least(lumen, MIN_LUMEN, "lumen", "mm")
     bend = 1.0 / problem.limits.max_curvature
     if corner_radius(lumen) >= bend:
         raise InputError(

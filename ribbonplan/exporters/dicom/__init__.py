@@ -24,6 +24,7 @@ from pathlib import Path
 import trimesh
 from pydicom.dataset import Dataset
 
+from ribbonplan import checks
 from ribbonplan.channels import (
     Channel,
     check_transfer_tube,
@@ -142,8 +143,7 @@ def check_options(options: DicomOptions) -> None:
     """Raise InputError naming the option for a voxel size that is not a finite length > 0,
     a material HU outside :data:`HU_RANGE`, a bad transfer tube length, an air-kerma strength
     that is not a finite number > 0 or an unknown source."""
-    if not (math.isfinite(options.voxel) and options.voxel > 0):
-        raise InputError("voxel", f"must be a finite length > 0 in mm, got {options.voxel!r}")
+    checks.positive(options.voxel, "voxel", "mm")
     low, high = HU_RANGE
     if not low <= options.material_hu <= high:
         raise InputError(
