@@ -183,7 +183,7 @@ def test_help_imports_no_planner_or_plotting_library():
     assert not loaded & {"numpy", "plotly", "matplotlib", "trimesh", "scipy", "coal", "rich"}
 
 
-def test_verify_imports_no_plotting_library(tmp_path):
+def test_verify_and_dicom_import_no_plotting_library(tmp_path):
     from ribbonplan.io.plan import write_plan
     from ribbonplan.testing import plan_of, steps_to_entry
 
@@ -193,6 +193,9 @@ def test_verify_imports_no_plotting_library(tmp_path):
     )
     code, loaded = modules_loaded("verify", "no-obstacle", str(plan))
     assert code == 0 and not loaded & {"plotly", "matplotlib"}
+    dicom = ["--out", str(tmp_path / "dicom"), "--voxel", "1"]
+    code, loaded = modules_loaded("dicom", "no-obstacle", str(plan), *dicom)
+    assert code == 0 and not loaded & {"plotly", "matplotlib"}  # the DICOM study draws nothing
 
 
 #: Libraries of other commands (or of slow imports no command needs at its start).
