@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 import trimesh
@@ -131,6 +132,40 @@ class VerificationReport:
     def violations(self) -> list[Violation]:
         """Every violation, plan-level first."""
         return list(self.plan_violations) + [v for r in self.ribbons for v in r.violations]
+
+    def to_dict(self) -> dict[str, Any]:
+        """The report as JSON data (``ribbonplan verify --json``): the verdict, each ribbon's
+        figures (mm, rad; an infinite clearance, nothing near, as None) and every violation."""
+
+        def finite(value: float) -> float | None:
+            return value if math.isfinite(value) else None
+
+        ribbons = [
+            {
+                "name": r.name,
+                "status": r.status,
+                "valid": r.valid,
+                "steps": r.steps,
+                "length": r.length,
+                "total_curvature": r.total_curvature,
+                "total_torsion": r.total_torsion,
+                "clearance_implant": finite(r.clearance_implant),
+                "clearance_obstacles": finite(r.clearance_obstacles),
+                "clearance_ribbons": finite(r.clearance_ribbons),
+            }
+            for r in self.ribbons
+        ]
+        violations = [
+            {
+                "rule": v.rule,
+                "rule_name": v.rule_name,
+                "ribbon": v.ribbon,
+                "step": v.step,
+                "message": v.message,
+            }
+            for v in self.violations
+        ]
+        return {"valid": self.valid, "ribbons": ribbons, "violations": violations}
 
 
 @dataclass

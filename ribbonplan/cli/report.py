@@ -223,42 +223,6 @@ def _wall(value: float, where: str) -> str:
     return "none" if math.isinf(value) else f"{value:.3f} mm ({where})"
 
 
-def report_to_dict(report: VerificationReport) -> dict:
-    """The JSON form of a verification report (infinite clearances become ``null``)."""
-
-    def finite(value: float) -> float | None:
-        return value if math.isfinite(value) else None
-
-    return {
-        "valid": report.valid,
-        "ribbons": [
-            {
-                "name": r.name,
-                "status": r.status,
-                "valid": r.valid,
-                "steps": r.steps,
-                "length": r.length,
-                "total_curvature": r.total_curvature,
-                "total_torsion": r.total_torsion,
-                "clearance_implant": finite(r.clearance_implant),
-                "clearance_obstacles": finite(r.clearance_obstacles),
-                "clearance_ribbons": finite(r.clearance_ribbons),
-            }
-            for r in report.ribbons
-        ],
-        "violations": [
-            {
-                "rule": v.rule,
-                "rule_name": v.rule_name,
-                "ribbon": v.ribbon,
-                "step": v.step,
-                "message": v.message,
-            }
-            for v in report.violations
-        ],
-    }
-
-
 def print_report(report: VerificationReport, console: Console) -> None:
     """Print the per-ribbon table and the violations of a verification report."""
     table = Table(title="Verification")

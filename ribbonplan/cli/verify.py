@@ -16,7 +16,7 @@ from .common import (
     scenario_arguments,
     stdout_console,
 )
-from .report import print_report, report_to_dict
+from .report import print_report
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -32,7 +32,7 @@ def run(args: argparse.Namespace) -> int:
     with naming_plan(args):
         report = verify_plan(problem, plan)
     if args.json:
-        print(json.dumps(report_to_dict(report), indent=1))
+        print(json.dumps(report.to_dict(), indent=1))
     else:
         print_report(report, stdout_console())
     return EXIT_OK if report.valid else EXIT_INVALID_PLAN
