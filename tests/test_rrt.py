@@ -122,6 +122,19 @@ def rrt_status(ribbon) -> str:
 # ----------------------------------------------------------------------------- distance
 
 
+def first_attempt(problem, settings) -> Attempt:
+    """The RRT's first attempt at ``problem`` with ``settings``, nothing fixed yet."""
+    return Attempt(
+        problem,
+        settings,
+        settings.resolved_step_length(problem),
+        rrt_checker(problem),
+        Footprints(),
+        None,
+        0,
+    )
+
+
 def test_straight_ahead_is_the_euclidean_distance():
     assert reach([7.0, 0.0, 0.0]) == pytest.approx(7.0)
     assert reach([0.0, 0.0, 0.0]) == 0.0
@@ -364,15 +377,7 @@ def test_an_unsolved_ribbon_says_where_it_stopped_and_which_gap_blocks_it():
     assert "4.25 mm wide along [-1.0, 0.0, 0.0]" in reason
     assert "too narrow for its thickness 2.5 mm plus twice the clearance 1.5 mm" in reason
     settings = bounded(0, 10)
-    attempt = Attempt(
-        problem,
-        settings,
-        settings.resolved_step_length(problem),
-        rrt_checker(problem),
-        Footprints(),
-        None,
-        0,
-    )
+    attempt = first_attempt(problem, settings)
     search = RibbonSearch(attempt, 0)
     assert search._gap_ahead(np.array([8.0, 0.0, 40.0])) == ""  # no passages looked for yet
     search._passage_line()
@@ -580,15 +585,7 @@ def test_best_step_is_the_closest_of_the_candidates():
 def test_a_connect_keeps_the_steps_before_the_first_blocked_edge(problems):
     problem = problems("two-walls")
     settings = bounded(0, 10)
-    attempt = Attempt(
-        problem,
-        settings,
-        settings.resolved_step_length(problem),
-        rrt_checker(problem),
-        Footprints(),
-        None,
-        0,
-    )
+    attempt = first_attempt(problem, settings)
     search = RibbonSearch(attempt, 0)
     start = search.tree.poses[0]
     far = start[:3, 3] + 200.0 * start[:3, 0]  # straight ahead, beyond the implant wall

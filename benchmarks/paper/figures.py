@@ -242,20 +242,11 @@ def coverage_plot(cov: dict[str, Any], base: dict[str, Any], folder: Path) -> Pa
                 label=agg.single_label(first),
             )
     axes.axvline(EPS_HEADLINE, color="grey", lw=0.8)
-    axes.plot(
-        [EPS_HEADLINE],
-        [100 * PAPER_COVERAGE["ribbons"]],
-        "b*",
-        ms=12,
-        label="paper: ribbons at 21 mm",
-    )
-    axes.plot(
-        [EPS_HEADLINE],
-        [100 * PAPER_COVERAGE["single"]],
-        "r*",
-        ms=12,
-        label="paper: single channels (18) at 21 mm",
-    )
+    for kind, style, label in (
+        ("ribbons", "b*", "paper: ribbons at 21 mm"),
+        ("single", "r*", "paper: single channels (18) at 21 mm"),
+    ):
+        axes.plot([EPS_HEADLINE], [100 * PAPER_COVERAGE[kind]], style, ms=12, label=label)
     axes.set_xlabel("coverage radius eps, mm")
     axes.set_ylabel("tumour points covered, %")
     title = f"Coverage of the three tumours of {cov['scenario']} (Sec. VII-B)"
