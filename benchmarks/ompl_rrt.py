@@ -46,12 +46,17 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ribbonplan.geometry.ribbon import cross_section_corners, dwell_vertices, piece_vertices
+from ribbonplan.geometry.ribbon import (
+    cross_section_corners,
+    dwell_vertices,
+    piece_vertices,
+    section_corner_radius,
+)
 from ribbonplan.io.scenario import load_scenario
 from ribbonplan.kinematics import pose_from_frame, propagate
 from ribbonplan.planning.rrt import RRTSettings, plan_rrt
 from ribbonplan.planning.rrt.sampling import entry_points
-from ribbonplan.planning.rrt.validity import PieceChecker, corner_radius
+from ribbonplan.planning.rrt.validity import PieceChecker
 from ribbonplan.plans import Plan, RibbonPlan, solved_ribbon
 from ribbonplan.problem import Problem
 from ribbonplan.status import SOLVED
@@ -249,7 +254,7 @@ class _EntryGoal(ob.GoalSampleableRegion):
     ) -> None:
         super().__init__(info)
         self.entry, self.spec, self.margin = problem.entry, spec, margin
-        self.inset = margin + corner_radius(spec.width, spec.thickness)
+        self.inset = margin + section_corner_radius(spec.width, spec.thickness)
         self.rng = np.random.default_rng(seed)
         self.setThreshold(tolerance)
 

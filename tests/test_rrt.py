@@ -16,7 +16,13 @@ import pytest
 
 from ribbonplan import status
 from ribbonplan.geometry.collision import ConvexPieces
-from ribbonplan.geometry.ribbon import RibbonSpec, dwell_vertices, piece_vertices
+from ribbonplan.geometry.ribbon import (
+    RibbonSpec,
+    dwell_vertices,
+    hull_error,
+    piece_vertices,
+    section_corner_radius,
+)
 from ribbonplan.geometry.solids import mesh_solid
 from ribbonplan.io.plan import plan_to_json
 from ribbonplan.io.scenario import builtin_scenarios, load_scenario
@@ -47,12 +53,10 @@ from ribbonplan.planning.rrt.tree import (
 from ribbonplan.planning.rrt.validity import (
     MAX_HULL_ERROR,
     PieceChecker,
-    corner_radius,
     edge_subdivision,
     edge_vertices,
     entry_fraction,
     entry_ok,
-    hull_error,
     path_pieces,
 )
 from ribbonplan.plans import failed_ribbon
@@ -422,7 +426,7 @@ def test_sub_piece_hulls_hold_the_swept_volume_within_the_hull_error(step):
     width, thickness = 15.0, 2.5  # six channels
     step = np.array(step)
     pose = pose_from_frame([0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0])
-    radius = corner_radius(width, thickness)
+    radius = section_corner_radius(width, thickness)
     counts, errors = edge_subdivision(step[None], radius)
     assert errors[0] <= MAX_HULL_ERROR
     vertices = edge_vertices(pose, step, int(counts[0]), width, thickness)

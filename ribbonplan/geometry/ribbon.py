@@ -8,6 +8,7 @@ order ``(+b,+n), (-b,+n), (-b,-n), (+b,-n)``. Lengths are millimetres.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -180,3 +181,31 @@ def tube_mesh(poses: np.ndarray, width: float, thickness: float) -> trimesh.Trim
     if mesh.volume < 0:
         mesh.invert()
     return mesh
+
+
+def section_corner_radius(width: float, thickness: float) -> float:
+    """Distance (mm) from a ``width`` x ``thickness`` (mm) cross-section's centre to its
+    corners: the farthest any point of the ribbon's cross-section lies from its centre line."""
+    return math.hypot(width / 2, thickness / 2)
+
+
+def hull_error(steps: np.ndarray, counts: np.ndarray | int, radius: float) -> np.ndarray:
+    """Bound (mm) on how far the swept volume of edges leaves the hulls of their sub-pieces.
+
+    A corner at distance ``r <= radius`` from the centre line moves along
+    ``x(u) = p(u) + R(u) c`` with ``|x''| <= kappa + (kappa^2 + tau^2) r`` per mm of arc; the
+    hull of the two end cross-sections of a sub-piece of length ``h`` misses the swept volume
+    by at most ``|x''| h^2 / 8``, i.e. ``(|k| s + (k^2 + w^2) r) / (8 m^2)`` for a step of
+    ``m`` equal sub-pieces.
+
+    Args:
+        steps: ``(s, k, w)``, shape (E, 3): mm, rad, rad.
+        counts: (E,) or scalar: sub-pieces per edge.
+        radius: the cross-section's corner radius (mm), :func:`section_corner_radius`.
+
+    Returns:
+        (E,) the bound for each edge's sub-pieces, mm.
+    """
+    steps = np.atleast_2d(np.asarray(steps, dtype=float))
+    s, k, w = steps[:, 0], steps[:, 1], steps[:, 2]
+    return (np.abs(k) * s + (k * k + w * w) * radius) / (8.0 * np.square(counts))

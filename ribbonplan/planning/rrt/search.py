@@ -57,7 +57,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from ribbonplan.geometry.ribbon import dwell_vertices, piece_vertices
+from ribbonplan.geometry.ribbon import dwell_vertices, piece_vertices, section_corner_radius
 from ribbonplan.kinematics import propagate
 from ribbonplan.planning.rrt.passages import PassageLine, Passages, find_passages
 from ribbonplan.planning.rrt.sampling import (
@@ -72,7 +72,6 @@ from ribbonplan.planning.rrt.steering import best_step
 from ribbonplan.planning.rrt.tree import NearestNodeSearch, SearchTree
 from ribbonplan.planning.rrt.validity import (
     PieceChecker,
-    corner_radius,
     edge_subdivision,
     edge_vertices,
     entry_fraction,
@@ -159,7 +158,7 @@ class RibbonSearch:
         self.settings = settings = attempt.settings
         self.index = index
         self.spec = attempt.problem.ribbons[index]
-        self.radius = corner_radius(self.spec.width, self.spec.thickness)
+        self.radius = section_corner_radius(self.spec.width, self.spec.thickness)
         entropy = [settings.seed, index] + ([attempt.number] if attempt.number else [])
         seeds = np.random.SeedSequence(entropy).spawn(3)
         targets, controls, self.passage_rng = (np.random.default_rng(s) for s in seeds)

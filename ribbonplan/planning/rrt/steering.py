@@ -16,6 +16,7 @@ import math
 
 import numpy as np
 
+from ribbonplan.geometry.ribbon import hull_error
 from ribbonplan.lie import SMALL_ANGLE
 from ribbonplan.planning.rrt.validity import MAX_HULL_ERROR
 
@@ -101,8 +102,7 @@ def best_step(
         end; ``m`` sub-pieces keep the sharpest candidate's hull error within
         :data:`~.validity.MAX_HULL_ERROR`) and the hull error (mm) of those sub-pieces.
     """
-    s, k, w = controls[:, 0], controls[:, 1], controls[:, 2]
-    single = (np.abs(k) * s + (k * k + w * w) * radius) / 8.0  # one piece: hull_error(., 1)
+    single = hull_error(controls, 1, radius)
     count = _pieces(float(single.max()))
     fractions = np.arange(1, count + 1)[:, None, None] / count
     steps = (fractions * controls).reshape(-1, 3)

@@ -20,7 +20,6 @@ Lengths are millimetres, angles radians.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import coal
@@ -28,7 +27,12 @@ import numpy as np
 
 from ribbonplan.geometry.collision import ConvexPieces, piece_convex
 from ribbonplan.geometry.entry import EntryRegion
-from ribbonplan.geometry.ribbon import cross_section_corners, piece_vertices
+from ribbonplan.geometry.ribbon import (
+    cross_section_corners,
+    hull_error,
+    piece_vertices,
+    section_corner_radius,
+)
 from ribbonplan.geometry.solids import Solid
 from ribbonplan.kinematics import propagate
 from ribbonplan.problem import Problem
@@ -43,7 +47,6 @@ __all__ = [
     "edge_vertices",
     "entry_fraction",
     "entry_ok",
-    "hull_error",
     "path_pieces",
 ]
 
@@ -60,33 +63,6 @@ _IDENTITY = coal.Transform3s()
 # ----------------------------------------------------------------------------- edge geometry
 
 
-def corner_radius(width: float, thickness: float) -> float:
-    """Distance (mm) from a cross-section's centre to its corners."""
-    return math.hypot(width / 2, thickness / 2)
-
-
-def hull_error(steps: np.ndarray, counts: np.ndarray | int, radius: float) -> np.ndarray:
-    """Bound (mm) on how far the swept volume of edges leaves the hulls of their sub-pieces.
-
-    A corner at distance ``r <= radius`` from the centre line moves along
-    ``x(u) = p(u) + R(u) c`` with ``|x''| <= kappa + (kappa^2 + tau^2) r`` per mm of arc; the
-    hull of the two end cross-sections of a sub-piece of length ``h`` misses the swept volume
-    by at most ``|x''| h^2 / 8``, i.e. ``(|k| s + (k^2 + w^2) r) / (8 m^2)`` for a step of
-    ``m`` equal sub-pieces.
-
-    Args:
-        steps: ``(s, k, w)``, shape (E, 3): mm, rad, rad.
-        counts: (E,) or scalar: sub-pieces per edge.
-        radius: the cross-section's corner radius (mm), :func:`corner_radius`.
-
-    Returns:
-        (E,) the bound for each edge's sub-pieces, mm.
-    """
-    steps = np.atleast_2d(np.asarray(steps, dtype=float))
-    s, k, w = steps[:, 0], steps[:, 1], steps[:, 2]
-    return (np.abs(k) * s + (k * k + w * w) * radius) / (8.0 * np.square(counts))
-
-
 def edge_subdivision(
     steps: np.ndarray, radius: float, max_error: float = MAX_HULL_ERROR
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -94,7 +70,8 @@ def edge_subdivision(
 
     Args:
         steps: ``(s, k, w)``, shape (E, 3): mm, rad, rad.
-        radius: the cross-section's corner radius (mm), :func:`corner_radius`.
+        radius: the cross-section's corner radius (mm),
+            :func:`~ribbonplan.geometry.ribbon.section_corner_radius`.
         max_error: the largest hull error (mm) allowed per sub-piece.
 
     Returns:
@@ -150,7 +127,7 @@ def path_pieces(
     """
     if len(steps) == 0:
         return np.zeros((0, 8, 3)), np.zeros(0)
-    counts, errors = edge_subdivision(steps, corner_radius(width, thickness))
+    counts, errors = edge_subdivision(steps, section_corner_radius(width, thickness))
     # Sub-piece r of step t starts at the fraction j / counts[t] of it (j = 0 is poses[t]).
     step_of = np.repeat(np.arange(len(steps)), counts)
     first = np.repeat(np.cumsum(counts) - counts, counts)

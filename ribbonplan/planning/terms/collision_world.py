@@ -12,7 +12,6 @@ them. All lengths are mm.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import coal
@@ -31,7 +30,9 @@ from ribbonplan.geometry.ribbon import (
     RibbonSpec,
     cross_section_corners,
     dwell_vertices,
+    hull_error,
     piece_vertices,
+    section_corner_radius,
 )
 from ribbonplan.geometry.solids import Solid
 from ribbonplan.planning.terms.variables import Iterate
@@ -47,13 +48,12 @@ COLLISION_KINDS = ("implant", "obstacles", "dwell", "ribbons")
 def hull_error_bound(limits: Limits, width: float, thickness: float) -> float:
     """Largest distance (mm) from a ribbon's swept step to the hull of its end cross-sections.
 
-    A cross-section point ``r <= hypot(width/2, thickness/2)`` from the centre line moves with
-    ``|x''| <= kappa + (kappa^2 + tau^2) r`` per mm^2 of arc, so a chord of a step of length
-    ``s`` misses it by at most ``|x''| s^2 / 8``; evaluated at the limits.
+    :func:`~ribbonplan.geometry.ribbon.hull_error` of the sharpest step the limits allow
+    (``max_step`` long, turning and twisting at ``max_curvature`` and ``max_torsion``).
     """
-    radius = math.hypot(width / 2, thickness / 2)
-    kappa, tau, s = limits.max_curvature, limits.max_torsion, limits.max_step
-    return s * s * (kappa + (kappa * kappa + tau * tau) * radius) / 8.0
+    s = limits.max_step
+    sharpest = np.array([[s, limits.max_curvature * s, limits.max_torsion * s]])
+    return float(hull_error(sharpest, 1, section_corner_radius(width, thickness))[0])
 
 
 @dataclass(frozen=True)
