@@ -114,14 +114,14 @@ def fig8_figure():
 def test_picture_names_the_ribbons_only_while_the_legend_fits(fig8_figure, monkeypatch):
     from matplotlib.figure import Figure
 
-    from ribbonplan.exporters import view
+    from ribbonplan.exporters import picture
 
     problem, plan, _ = fig8_figure
     legends = []
     for most in (len(plan.ribbons), len(plan.ribbons) - 1):
-        monkeypatch.setattr(view, "PNG_LEGEND_MAX", most)
+        monkeypatch.setattr(picture, "PNG_LEGEND_MAX", most)
         axes = Figure().add_subplot(projection="3d")
-        view.draw_plan(axes, problem, plan)
+        picture.draw_plan(axes, problem, plan)
         legend = axes.get_legend()
         legends.append(None if legend is None else [t.get_text() for t in legend.get_texts()])
     assert legends == [[r.name for r in plan.ribbons], None]

@@ -19,7 +19,7 @@ from matplotlib.figure import Figure
 
 from benchmarks.paper_table import PAPER_OPT, PAPER_RRT
 from ribbonplan.evaluation.baseline import write_single_channel_scenario
-from ribbonplan.exporters.view import draw_plan
+from ribbonplan.exporters.picture import draw_plan
 from ribbonplan.io.files import write_atomically
 from ribbonplan.io.plan import plan_from_dict
 from ribbonplan.io.scenario import load_scenario
@@ -81,7 +81,7 @@ def opt_panel(problem: Problem, run: agg.Run, mode: str, label: str, view=None) 
 
 
 def write_panels(path: Path, panels: Sequence[Panel], title: str, columns: int = 0) -> Path:
-    """A figure of 3D panels (:func:`~ribbonplan.exporters.view.draw_plan`) written to ``path``."""
+    """A figure of 3D panels (:func:`~ribbonplan.exporters.picture.draw_plan`) at ``path``."""
     columns = columns or len(panels)
     rows = math.ceil(len(panels) / columns)
     figure = Figure(figsize=(4.8 * columns, 5.0 * rows + 0.4))

@@ -10,13 +10,13 @@ from pathlib import Path
 from ribbonplan.dose.dwells import check_dwells, read_dwell_plan
 from ribbonplan.dose.grid import plan_dose_grid
 from ribbonplan.errors import OutputError
+from ribbonplan.exporters.picture import write_png
 from ribbonplan.exporters.view import (
     ISODOSE_SPACING,
     IsodoseView,
     RibbonView,
     ribbon_views,
     write_html,
-    write_png,
 )
 from ribbonplan.io.files import write_atomically
 from ribbonplan.problem import Problem

@@ -44,6 +44,7 @@ from ribbonplan.status import SOLVED
 from .engraving import engrave_labels
 from .entry_map import write_entry_map
 from .labels import LabelLayout, layout_labels
+from .picture import write_png
 from .slicer import write_markups
 from .stl import (
     check_lumen,
@@ -54,7 +55,7 @@ from .stl import (
     write_stl,
 )
 from .table import write_channel_table
-from .view import RibbonView, colour_rgb, ribbon_views, write_html, write_png
+from .view import RibbonView, colour_rgb, ribbon_views, write_html
 from .walls import Wall, Walls, measure_walls
 
 __all__ = [
