@@ -468,3 +468,18 @@ def test_tiny_direction_is_refused(tmp_path, capsys):
     path.write_text(yaml.safe_dump(data))
     line = one_error(capsys, "inspect", path)
     assert "start.binormal" in line and "too short" in line
+
+
+@pytest.mark.parametrize(
+    "command, option",
+    [("dicom", "--voxel"), ("export", "--transfer-tube"), ("dose", "--prescription")],
+)
+def test_huge_numbers_are_refused_as_the_readers_refuse_them(
+    files, tmp_path, capsys, command, option
+):
+    out = tmp_path / "out"
+    line = one_error(
+        capsys, command, files / "s.yaml", files / "p.json", "--out", out, option, "1e308"
+    )
+    assert f"{option}: must be a finite number" in line and "at most 1e+06" in line, line
+    assert not out.exists()
