@@ -10,6 +10,7 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import io
+import json
 import os
 import re
 import shutil
@@ -451,12 +452,26 @@ def run_cli(args: list[str]) -> tuple[int, str]:
     return code, stderr.getvalue()
 
 
+def test_a_dwell_file_with_a_repeated_dwell_is_refused(study, tmp_path):
+    dwells = study["dwells"]
+    path = tmp_path / "dwells.json"
+    write_dwell_plan(dwells, path)
+    document = json.loads(path.read_text())
+    document["dwells"].append(dict(document["dwells"][5]))  # its time would count twice
+    path.write_text(json.dumps(document))
+    with pytest.raises(InputError, match=r"dwells\[\d+\]: repeats ribbon '.*', channel \d+"):
+        read_dwell_plan(path)
+
+
 def test_dwells_of_another_plan_or_scenario_are_refused(study, tmp_path):
     problem, channels, dwells = study["problem"], study["channels"], study["dwells"]
     moved = list(dwells.dwells)
     moved[0] = dataclasses.replace(moved[0], position=tuple(np.add(moved[0].position, [0, 0, 1])))
     fewer = tuple(d for d in dwells.dwells if d.ribbon != "t2a")
+    turned = list(dwells.dwells)
+    turned[3] = dataclasses.replace(turned[3], direction=tuple(-np.asarray(turned[3].direction)))
     for bad, message in (
+        (dataclasses.replace(dwells, dwells=tuple(turned)), "points 180.0 degrees off its"),
         (dataclasses.replace(dwells, scenario="two-walls"), "is for scenario 'two-walls'"),
         (dataclasses.replace(dwells, dwells=fewer), "has dwells in 30 channels, the plan has 36"),
         (dataclasses.replace(dwells, dwells=tuple(moved)), "mm off the channel's centre line"),

@@ -48,6 +48,8 @@ DEFAULT_AIR_KERMA = 40700.0
 END_SLACK = 1e-6
 #: Largest distance (mm) of a dwell position from its channel's centre line.
 DWELL_TOLERANCE = 0.1
+#: Largest angle (rad) between a dwell's direction and its channel's tangent towards the tip.
+DIRECTION_TOLERANCE = 0.1
 
 
 def candidate_positions(
@@ -210,8 +212,6 @@ def check_dwells(problem: Problem, channels: list[Channel], dwells: DwellPlan) -
     """Raise InputError (field ``dwells``) unless ``dwells`` belongs to this scenario and
     plan: the scenario's name, a dwell in every channel and none elsewhere, and every dwell
     position within :data:`DWELL_TOLERANCE` mm of its channel's centre line."""
-    from ribbonplan.channels import arc_positions, points_at  # geometry: not at import time
-
     if dwells.scenario != problem.name:
         raise InputError("dwells", f"is for scenario {dwells.scenario!r}, not {problem.name!r}")
     mine = {(c.ribbon, c.index): c for c in channels}
@@ -226,15 +226,36 @@ def check_dwells(problem: Problem, channels: list[Channel], dwells: DwellPlan) -
             f"has dwells in {len(theirs)} channels, the plan has {len(mine)} channels{detail}",
         )
     for key, channel in mine.items():
-        points = np.array([d.position for d in dwells.dwells if (d.ribbon, d.channel) == key])
-        along = points_at(channel.points, arc_positions(channel.points, points))
-        gap = float(np.max(np.linalg.norm(points - along, axis=1)))
-        if gap > DWELL_TOLERANCE:
-            raise InputError(
-                "dwells",
-                f"a dwell of {channel.title} lies {gap:.3f} mm off the channel's centre line "
-                f"(more than {DWELL_TOLERANCE} mm): the dwells are of another plan",
-            )
+        _check_on_channel(channel, [d for d in dwells.dwells if (d.ribbon, d.channel) == key])
+
+
+def _check_on_channel(channel: Channel, dwells: list[Dwell]) -> None:
+    """Raise InputError (field ``dwells``) unless every one of ``dwells`` lies within
+    :data:`DWELL_TOLERANCE` mm of ``channel``'s centre line with its direction within
+    :data:`DIRECTION_TOLERANCE` rad of the centre line's tangent towards the tip."""
+    from ribbonplan.channels import arc_positions, points_at  # geometry: not at import time
+
+    points = np.array([d.position for d in dwells])
+    arc = arc_positions(channel.points, points)
+    gap = float(np.max(np.linalg.norm(points - points_at(channel.points, arc), axis=1)))
+    if gap > DWELL_TOLERANCE:
+        raise InputError(
+            "dwells",
+            f"a dwell of {channel.title} lies {gap:.3f} mm off the channel's centre line "
+            f"(more than {DWELL_TOLERANCE} mm): the dwells are of another plan",
+        )
+    given = np.array([d.direction for d in dwells])
+    given /= np.linalg.norm(given, axis=1, keepdims=True)
+    _, tangents = positions_along(channel.points, arc)
+    angles = np.arccos(np.clip(np.einsum("ij,ij->i", given, tangents), -1.0, 1.0))
+    worst = int(np.argmax(angles))
+    if angles[worst] > DIRECTION_TOLERANCE:
+        raise InputError(
+            "dwells",
+            f"dwell {dwells[worst].index} of {channel.title} points {np.degrees(angles[worst]):.1f}"
+            f" degrees off its channel's tangent towards the tip (more than "
+            f"{np.degrees(DIRECTION_TOLERANCE):.1f}): the source's axis would be wrong",
+        )
 
 
 def dose_at(points: ArrayLike, plan: DwellPlan) -> np.ndarray:
@@ -327,6 +348,7 @@ def dwell_plan_from_json(document: Any, where: str = "dwells") -> DwellPlan:
     if not isinstance(entries, list):
         raise InputError(f"{where}: dwells", "must be a list")
     dwells = tuple(_dwell(entry, f"{where}: dwells[{i}]") for i, entry in enumerate(entries))
+    _check_unique(dwells, where)
     return DwellPlan(
         str(document.get("scenario", "")),
         source,
@@ -337,6 +359,21 @@ def dwell_plan_from_json(document: Any, where: str = "dwells") -> DwellPlan:
         _calibration(document.get("calibration"), f"{where}: calibration", strength),
         _treatment_date(document.get("treatment_date"), f"{where}: treatment_date"),
     )
+
+
+def _check_unique(dwells: Sequence[Dwell], where: str) -> None:
+    """Raise InputError naming the first dwell whose (ribbon, channel, index) an earlier one
+    has: its time would be counted twice."""
+    first: dict[tuple[str, int, int], int] = {}
+    for i, dwell in enumerate(dwells):
+        key = (dwell.ribbon, dwell.channel, dwell.index)
+        if key in first:
+            raise InputError(
+                f"{where}: dwells[{i}]",
+                f"repeats ribbon {dwell.ribbon!r}, channel {dwell.channel}, index {dwell.index} "
+                f"of dwells[{first[key]}]",
+            )
+        first[key] = i
 
 
 def _delivery(block: Any, where: str) -> Delivery | None:
