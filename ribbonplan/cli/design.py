@@ -73,7 +73,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     """Design, refuse missed limits, write the folder, summarise."""
     checks.positive(args.time_limit, "--time-limit", "s")
-    if args.workers is not None and args.workers < 1:
+    if args.workers is not None:
         checks.at_least(args.workers, 1, "--workers", "processes")
     problem = load_problem(args, design=True)
     check_output(args, problem, args.out, folder=True, writes=output_names(problem.name))

@@ -33,7 +33,7 @@ from ribbonplan.planning.terms.step_bounds import LinearConstraints
 from ribbonplan.planning.terms.variables import Layout
 
 
-class Model(Protocol):
+class QPModel(Protocol):
     """What a QP is made of: the convex model of one SQP iteration
     (:class:`ribbonplan.planning.sqp.model.Model`), read only."""
 
@@ -83,14 +83,14 @@ class QPSolver(Protocol):
     iterations: int
     seconds: float
 
-    def set_model(self, model: Model) -> None:
+    def set_model(self, model: QPModel) -> None:
         """Use the constants of ``model``, a model with the same rows (a corrected one)."""
 
     def solve(self, box: float, tolerance: float) -> np.ndarray:
         """The step d (n,) within the box; ``tolerance`` is honoured by solvers that refine."""
 
 
-def qp_solver(model: Model, mu: float, settings: SQPSettings) -> QPSolver:
+def qp_solver(model: QPModel, mu: float, settings: SQPSettings) -> QPSolver:
     """The QP of ``model`` and ``mu`` in the solver ``settings.qp_solver`` names."""
     solvers = {"clarabel": ClarabelQP, "osqp": OSQPQP}
     return solvers[settings.qp_solver](model, mu, settings)
@@ -99,7 +99,7 @@ def qp_solver(model: Model, mu: float, settings: SQPSettings) -> QPSolver:
 class _BoxedQP:
     """What both solvers share: the matrices of a model and the bounds of a box."""
 
-    def __init__(self, model: Model, mu: float) -> None:
+    def __init__(self, model: QPModel, mu: float) -> None:
         n, groups = model.layout.size, model.groups
         self.n, self.model = n, model
         rows, cols, values, self.lower, self.upper = constraint_rows(model)
@@ -108,7 +108,7 @@ class _BoxedQP:
         self.linear = np.concatenate([model.gradient, np.full(groups, mu)])
         self.iterations, self.seconds = 0, 0.0
 
-    def set_model(self, model: Model) -> None:
+    def set_model(self, model: QPModel) -> None:
         """Use the constants of ``model``, a model with the same rows (a corrected one)."""
         self.model = model
         _, _, _, self.lower, self.upper = constraint_rows(model)
@@ -136,7 +136,7 @@ class OSQPQP(_BoxedQP):
 
     refines = True
 
-    def __init__(self, model: Model, mu: float, settings: SQPSettings) -> None:
+    def __init__(self, model: QPModel, mu: float, settings: SQPSettings) -> None:
         super().__init__(model, mu)
         import osqp  # here, not at the top: its import is slow and Clarabel is the default
 
@@ -177,7 +177,7 @@ class ClarabelQP(_BoxedQP):
 
     refines = False
 
-    def __init__(self, model: Model, mu: float, settings: SQPSettings) -> None:
+    def __init__(self, model: QPModel, mu: float, settings: SQPSettings) -> None:
         super().__init__(model, mu)
         self.settings = settings
         self.solver: clarabel.DefaultSolver | None = None
@@ -233,7 +233,7 @@ def _same_rows(rows: tuple[np.ndarray, ...], other: tuple[np.ndarray, ...] | Non
 
 
 def constraint_rows(
-    model: Model,
+    model: QPModel,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Entries ``(rows, cols, values)`` and bounds ``(lower, upper)`` of the QP rows over
     (d (n), slacks (G)).
