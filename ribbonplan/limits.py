@@ -5,12 +5,14 @@ the *file limits*: their size, their nesting depth, the number of values they ex
 aliases included) and the magnitude of every number in them. These are fixed: a real input is
 far inside them.
 
-The *work limits* bound what an input may ask a command to allocate, estimated before it is
-allocated: the verifier's cross-sections (``verify``, ``export``), the grid points of the
-tumours' grid (``coverage``, ``dose``) and of the dose grid (``dose --nrrd``), and the
-candidate dwells (``dose``). Past one, the command refuses in one line naming the option that
-changes it (:func:`check_work`); :func:`set_work_limits` raises or lowers them (the command
-line's options of the same names).
+The *work limits* bound what an input may ask a command to allocate or compute, estimated
+before it is allocated: the verifier's cross-sections (``verify``, ``export``), the grid
+points of the tumours' and the organs' grids (``coverage``, ``dose``) and of the dose grid
+(``dose --nrrd``, ``dicom``, ``view``), the dwells of a dwell plan (``dose``'s candidates, a
+dwell file), the point-dwell pairs of a dose, the entries of the dwell-time LP (``dose``,
+``design``) and the starts of ``plan --starts``. Past one, the command refuses in one line
+naming the option that changes it (:func:`check_work`); :func:`set_work_limits` raises or
+lowers them (the command line's options of the same names).
 """
 
 from __future__ import annotations
@@ -45,15 +47,30 @@ class WorkLimits:
         sweep_samples: most cross-sections the verifier sweeps over all ribbons of a plan
             (about 35 kB each with every check: 3.5 GB and a minute or so at the limit of
             10^5, 30 times the demo plan's 3,000).
-        grid_points: most grid points of the tumours' grid boxes (before the inside test), or
-            of the dose grid (about 50 bytes each; 2 x 10^7 is a 0.1 mm grid over a 27 mm cube).
-        dwells: most candidate dwells of ``dose`` in one channel (``step``; 2 x 10^4, a
-            2.5 mm step along 50 m).
+        grid_points: most grid points of the tumours' grid boxes (before the inside test), of
+            the organs' grid boxes (all organs together), or of the dose grid (about 50 bytes
+            each; 2 x 10^7 is a 0.1 mm grid over a 27 mm cube).
+        dwells: most dwells of one dwell plan: the candidate dwells of ``dose`` (``step``;
+            every channel together) or the dwells of a dwell file (2 x 10^4, a 2.5 mm step
+            along 50 m; implant-oar has 336 at a 1 mm step).
+        dose_pairs: most point-dwell pairs of one dose calculation: the structures' points
+            times the candidate dwells (``dose``), or a dose grid's points times the dwells
+            with time (``dose --nrrd``, ``dicom``, ``view``); evaluated in blocks of a few MB,
+            at about 4 million pairs a second on one core (2 minutes at the limit of 5 x 10^8,
+            500 loaded dwells on a million grid points; ``dicom`` of implant-oar needs
+            1.7 x 10^7, ``dose`` of it 7 x 10^6).
+        lp_entries: most entries of the dwell-time LP, its points times the candidate dwells
+            (about 100 bytes each: 2 GB at the limit of 2 x 10^7; design-oar needs 8 x 10^6,
+            ``dose`` of implant-oar 10^6).
+        starts: most starts of ``plan --starts`` (each a whole RRT + SQP pipeline).
     """
 
     sweep_samples: int = 10**5
     grid_points: int = 2 * 10**7
     dwells: int = 20000
+    dose_pairs: int = 5 * 10**8
+    lp_entries: int = 2 * 10**7
+    starts: int = 1000
 
 
 _current = WorkLimits()

@@ -34,6 +34,25 @@ def available_cores() -> int:
         return max(1, os.cpu_count() or 1)
 
 
+def check_workers(workers: int | None) -> int:
+    """The worker processes to run: ``workers``, or :func:`available_cores` for ``None``.
+
+    Raises:
+        InputError: naming ``workers`` for a count below 1 or above the cores this process
+            may run on (more processes than cores only add their memory).
+    """
+    cores = available_cores()
+    if workers is None:
+        return cores
+    if workers < 1:
+        raise InputError("workers", f"must be at least 1, got {workers}")
+    if workers > cores:
+        raise InputError(
+            "workers", f"must be at most the {cores} cores this process may run on, got {workers}"
+        )
+    return workers
+
+
 def map_ordered(
     function: Callable[[Item], Result],
     items: Iterable[Item],
@@ -46,23 +65,22 @@ def map_ordered(
     Args:
         function: a picklable function of one item.
         items: the tasks' inputs.
-        workers: processes on this machine (default :func:`available_cores`); 1 runs every
-            task in this process. Ignored with ``scheduler``.
+        workers: processes on this machine, at most :func:`available_cores` (the default);
+            1 runs every task in this process. Ignored with ``scheduler``.
         scheduler: address of a Dask scheduler to send the tasks to instead.
         on_result: called as ``on_result(index, result)`` as each task finishes (in the
             order they finish).
 
     Raises:
-        InputError: naming ``workers`` for a count below 1, or ``scheduler`` when Dask is
-            not installed or the scheduler cannot be reached.
+        InputError: naming ``workers`` for a count below 1 or above the cores
+            (:func:`check_workers`), or ``scheduler`` when Dask is not installed or the
+            scheduler cannot be reached.
     """
     items = list(items)
     done = on_result or (lambda _index, _result: None)
     if scheduler is not None:
         return _map_on_dask(function, items, scheduler, done)
-    workers = available_cores() if workers is None else workers
-    if workers < 1:
-        raise InputError("workers", f"must be at least 1, got {workers}")
+    workers = check_workers(workers)
     if workers == 1 or len(items) <= 1:
         results = []
         for index, item in enumerate(items):

@@ -16,6 +16,7 @@ import json
 import math
 import os
 import stat
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -100,13 +101,20 @@ def read_text(
 
 
 def read_data(
-    path: str | Path, error: type[InputError] = InputError, kind: str | None = None
+    path: str | Path,
+    error: type[InputError] = InputError,
+    kind: str | None = None,
+    first: Callable[[Any], None] | None = None,
 ) -> Any:
     """Parse a JSON (``kind="json"``, or a ``.json`` suffix) or YAML file read by
-    :func:`read_text`, and :func:`check_values` the result."""
+    :func:`read_text`, and :func:`check_values` the result; ``first(data)``, when given, is
+    called before (a cheap check, such as a count of entries, that refuses a huge file
+    before its every value is walked)."""
     text = read_text(path, error)
     kind = kind or ("json" if Path(path).suffix.lower() == ".json" else "yaml")
     data = parse_text(text, kind, error, str(path))
+    if first is not None:
+        first(data)
     check_values(data, error, str(path))
     return data
 

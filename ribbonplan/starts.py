@@ -23,8 +23,10 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
+from ribbonplan.errors import InputError
 from ribbonplan.io.scenario import build_problem
-from ribbonplan.parallel import map_ordered
+from ribbonplan.limits import check_work
+from ribbonplan.parallel import check_workers, map_ordered
 from ribbonplan.pipeline import run
 from ribbonplan.planning.rrt import ORDERS, RRTSettings
 from ribbonplan.planning.sqp import SQPSettings
@@ -120,6 +122,21 @@ def best_start(outcomes: list[StartOutcome]) -> StartOutcome:
     return min(outcomes, key=lambda o: (-o.solved, o.objective, o.index))
 
 
+def check_starts(starts: int, workers: int | None = None, scheduler: str | None = None) -> None:
+    """Refuse, before any work, a start count below 1 or past the ``starts`` work limit, and
+    (without ``scheduler``) ``workers`` below 1 or above the cores
+    (:func:`ribbonplan.parallel.check_workers`).
+
+    Raises:
+        InputError: naming ``starts`` or ``workers``.
+    """
+    if starts < 1:
+        raise InputError("starts", f"must be at least 1, got {starts}")
+    check_work("starts", starts, "starts", "starts, each an RRT + SQP pipeline", "fewer starts")
+    if scheduler is None:
+        check_workers(workers)
+
+
 def plan_starts(
     problem: Problem,
     starts: int,
@@ -151,10 +168,9 @@ def plan_starts(
         added, and every start's outcome in index order.
 
     Raises:
-        ValueError: ``starts`` is below 1.
+        InputError: naming ``starts`` or ``workers`` (:func:`check_starts`).
     """
-    if starts < 1:
-        raise ValueError(f"starts must be at least 1, got {starts}")
+    check_starts(starts, workers, scheduler)
     rrt, sqp = rrt or RRTSettings(), sqp or SQPSettings()
     tasks = [
         StartTask(

@@ -87,7 +87,8 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:
 
 
 def _work_limit_arguments(parser: argparse.ArgumentParser) -> None:
-    """``--max-sweep-samples``, ``--max-grid-points``, ``--max-dwells`` (ribbonplan.limits)."""
+    """``--max-sweep-samples``, ``--max-grid-points``, ... (:data:`~.common.WORK_LIMIT_FLAGS`,
+    ribbonplan.limits)."""
     defaults = WorkLimits()
     for name, option in WORK_LIMIT_FLAGS.items():
         parser.add_argument(

@@ -50,6 +50,7 @@ PARAMETER_FLAGS = {
     "soft_organs": "--soft-organs",
     "source": "--source",
     "source_date": "--source-date",
+    "starts": "--starts",
     "step": "--step",
     "tip_offset": "--tip-offset",
     "transfer_tube": "--transfer-tube",
@@ -65,6 +66,9 @@ WORK_LIMIT_FLAGS = {
     "sweep_samples": "--max-sweep-samples",
     "grid_points": "--max-grid-points",
     "dwells": "--max-dwells",
+    "dose_pairs": "--max-dose-pairs",
+    "lp_entries": "--max-lp-entries",
+    "starts": "--max-starts",
 }
 
 

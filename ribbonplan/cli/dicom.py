@@ -17,6 +17,7 @@ from ribbonplan.dose.dwells import (
     check_source,
     read_dwell_plan,
 )
+from ribbonplan.dose.grid import dose_grid_axes
 from ribbonplan.errors import InputError
 from ribbonplan.exporters.dicom import (
     DEFAULT_MACHINE,
@@ -154,6 +155,7 @@ def run(args: argparse.Namespace) -> int:
     dwells = None
     if args.dwells is not None:
         dwells = read_dwell_plan(args.dwells)
+        dose_grid_axes(problem, dwells, dwells_field="dwells")  # the RT Dose's work, at once
         for option in ("source", "air_kerma", "source_date"):
             if getattr(args, option) is not None:
                 raise InputError(

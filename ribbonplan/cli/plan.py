@@ -37,7 +37,7 @@ from .common import (
 )
 
 #: The options of the library parameters its errors may name.
-FLAGS = flags_of("workers", "scheduler")
+FLAGS = flags_of("starts", "workers", "scheduler")
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -163,8 +163,9 @@ def run(args: argparse.Namespace) -> int:
     except ValueError as error:
         raise InputError("options", str(error)) from error
     optimizer = SQPSettings(mode=args.optimizer, qp_solver=args.qp_solver)
-    if args.starts < 1:
-        raise InputError("--starts", f"must be at least 1, got {args.starts}")
+    from ribbonplan.starts import check_starts
+
+    check_starts(args.starts, args.workers, args.scheduler)
     console, show_progress = planner_console(args)
     warn_if_not_printable(problem, console)
     if args.starts > 1 or args.scheduler is not None:

@@ -79,5 +79,5 @@ def _isodose(problem: Problem, views: list[RibbonView], path: Path) -> IsodoseVi
     (:func:`ribbonplan.dose.dwells.check_dwells`)."""
     dwells = read_dwell_plan(path)
     check_dwells(problem, [c for view in views for c in view.channels], dwells)
-    grid = plan_dose_grid(problem, dwells, ISODOSE_SPACING)
+    grid = plan_dose_grid(problem, dwells, ISODOSE_SPACING, dwells_field="dwells")
     return IsodoseView(grid, dwells.prescription)

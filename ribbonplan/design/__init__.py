@@ -38,7 +38,7 @@ from ribbonplan.dose.kernel import DwellKernel
 from ribbonplan.errors import InputError
 from ribbonplan.evaluation.dose import DoseOptions, DoseResult
 from ribbonplan.evaluation.structures import Structures, structures
-from ribbonplan.parallel import map_ordered
+from ribbonplan.parallel import check_workers, map_ordered
 from ribbonplan.planning.rrt import RRTSettings
 from ribbonplan.plans import Plan
 from ribbonplan.problem import Problem
@@ -150,10 +150,13 @@ def design(
 
     Raises:
         InputError: the design block or the scenario cannot be designed (naming the field),
-            or no ribbon could be placed and routed.
+            ``workers`` is below 1 or above the cores, or no ribbon could be placed and
+            routed.
     """
     options = options or DesignOptions()
     say = progress or (lambda _text: None)
+    if options.scheduler is None:
+        check_workers(options.workers)
     check_design(problem)
     dosing = dose_options(problem, options.min_v100)
     found = structures(problem)

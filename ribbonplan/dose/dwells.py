@@ -225,8 +225,11 @@ def check_dwells(problem: Problem, channels: list[Channel], dwells: DwellPlan) -
             "dwells",
             f"has dwells in {len(theirs)} channels, the plan has {len(mine)} channels{detail}",
         )
+    per_channel: dict[tuple[str, int], list[Dwell]] = {key: [] for key in mine}
+    for dwell in dwells.dwells:
+        per_channel[(dwell.ribbon, dwell.channel)].append(dwell)
     for key, channel in mine.items():
-        _check_on_channel(channel, [d for d in dwells.dwells if (d.ribbon, d.channel) == key])
+        _check_on_channel(channel, per_channel[key])
 
 
 def _check_on_channel(channel: Channel, dwells: list[Dwell]) -> None:
@@ -322,17 +325,24 @@ def write_dwell_plan(plan: DwellPlan, path: Path | str) -> None:
 def read_dwell_plan(path: Path | str) -> DwellPlan:
     """Read and validate a ``ribbonplan/dwell-1`` file through the guarded read path
     (:func:`ribbonplan.reading.read_data`: size, encoding, nesting, finite numbers of sane
-    magnitude); :class:`InputError` naming the file and field when it is missing, not JSON,
-    of another format, or has a bad value."""
+    magnitude; the dwells counted against the ``dwells`` work limit first);
+    :class:`InputError` naming the file and field when it is missing, not JSON, of another
+    format, or has a bad value."""
     where = str(path)
-    document = read_data(path, InputError, kind="json")
+
+    def count(document: Any) -> None:  # before every value is walked
+        if isinstance(document, dict) and isinstance(document.get("dwells"), list):
+            _check_count(document["dwells"], where)
+
+    document = read_data(path, InputError, kind="json", first=count)
     return dwell_plan_from_json(document, where)
 
 
 def dwell_plan_from_json(document: Any, where: str = "dwells") -> DwellPlan:
     """The :class:`DwellPlan` of a parsed ``ribbonplan/dwell-1`` document, validated: the
     format, a known source, a finite S_K > 0 (U) and prescription > 0 (Gy), and every dwell's
-    fields (finite position, non-zero finite direction, finite time >= 0 s)."""
+    fields (finite position, non-zero finite direction, finite time >= 0 s), each
+    ``(ribbon, channel, index)`` once, and at most the ``dwells`` work limit of them."""
     if not isinstance(document, dict):
         raise InputError(where, "must be a JSON object")
     if document.get("format") != FORMAT:
@@ -347,6 +357,7 @@ def dwell_plan_from_json(document: Any, where: str = "dwells") -> DwellPlan:
     entries = document.get("dwells")
     if not isinstance(entries, list):
         raise InputError(f"{where}: dwells", "must be a list")
+    _check_count(entries, where)
     dwells = tuple(_dwell(entry, f"{where}: dwells[{i}]") for i, entry in enumerate(entries))
     _check_unique(dwells, where)
     return DwellPlan(
@@ -359,6 +370,11 @@ def dwell_plan_from_json(document: Any, where: str = "dwells") -> DwellPlan:
         _calibration(document.get("calibration"), f"{where}: calibration", strength),
         _treatment_date(document.get("treatment_date"), f"{where}: treatment_date"),
     )
+
+
+def _check_count(entries: list[Any], where: str) -> None:
+    """Refuse a dwell file of more dwells than the ``dwells`` work limit."""
+    check_work("dwells", len(entries), f"{where}: dwells", "dwells in the file", "fewer dwells")
 
 
 def _check_unique(dwells: Sequence[Dwell], where: str) -> None:

@@ -10,6 +10,7 @@ markups of ``export`` are), so that 3D Slicer shows it over the channels.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -22,11 +23,6 @@ from ribbonplan.limits import check_work
 from ribbonplan.problem import Problem
 
 from .dwells import DwellPlan, dose_at
-
-#: Point-dwell pairs per block when the dose is evaluated on a grid: the engine's temporaries,
-#: a few (points, dwells) float64 matrices, stay about 1 MB each, within the processor's
-#: caches (blocks of 20000 points, about 3.5 MB each with 22 dwells, took twice as long).
-BLOCK_PAIRS = 1 << 17
 
 
 def grid_axes(bounds: ArrayLike, spacing: float, field: str = "coverage.grid") -> list[np.ndarray]:
@@ -79,14 +75,52 @@ def structure_bounds(problem: Problem) -> np.ndarray:
     return np.array([np.min([b[0] for b in boxes], axis=0), np.max([b[1] for b in boxes], axis=0)])
 
 
-def plan_dose_grid(problem: Problem, dwells: DwellPlan, spacing: float | None = None) -> DoseGrid:
+def dose_grid_axes(
+    problem: Problem,
+    dwells: DwellPlan,
+    spacing: float | None = None,
+    dwells_field: str | None = None,
+) -> tuple[list[np.ndarray], float]:
+    """The axes (mm) and the spacing (mm) of :func:`plan_dose_grid`'s grid, once its work
+    is known to be within the limits: its points (``grid_points``) and its points times the
+    dwells of ``dwells`` with a time (``dose_pairs``). Allocates nothing but the axes, so
+    callers check the work before they start on anything else.
+
+    Raises:
+        WorkLimitError: naming ``coverage.grid`` (or ``dose grid spacing`` for a given
+            ``spacing``) past either limit; past ``dose_pairs``, ``dwells_field`` instead
+            when given (the parameter the dwells come from, e.g. a dwell file's).
+    """
+    field = "coverage.grid" if spacing is None else "dose grid spacing"
+    spacing = problem.coverage_grid if spacing is None else spacing
+    bounds = structure_bounds(problem) + np.array([[-spacing], [spacing]])
+    axes = grid_axes(bounds, spacing, field)
+    count = math.prod(len(a) for a in axes)
+    active = sum(1 for d in dwells.dwells if d.time > 0)
+    check_work(
+        "dose_pairs",
+        float(count) * active,
+        dwells_field or field,
+        f"point-dwell pairs of the dose grid ({count:,} points at {spacing:g} mm x {active:,} "
+        "dwells with a time)",
+        "fewer dwells" if dwells_field else f"a coarser {field} or fewer dwells",
+    )
+    return axes, spacing
+
+
+def plan_dose_grid(
+    problem: Problem,
+    dwells: DwellPlan,
+    spacing: float | None = None,
+    dwells_field: str | None = None,
+) -> DoseGrid:
     """The dose (Gy) of ``dwells`` (only those with a time) on the grid of ``spacing`` mm
     (default: the coverage grid, ``problem.coverage_grid``) over the bounding box of the
     implant, the tumours and the organs at risk, one grid step beyond it on every side (so
-    that every contour of theirs lies inside the grid), evaluated :data:`BLOCK_PAIRS`
-    point-dwell pairs at a time."""
-    field = "coverage.grid" if spacing is None else "dose grid spacing"
-    spacing = problem.coverage_grid if spacing is None else spacing
+    that every contour of theirs lies inside the grid), evaluated a block of point-dwell
+    pairs at a time (:meth:`~ribbonplan.dose.kernel.DwellKernel.dose`), within the work
+    limits (:func:`dose_grid_axes`, which names ``dwells_field``)."""
+    axes, spacing = dose_grid_axes(problem, dwells, spacing, dwells_field)
     active = DwellPlan(
         dwells.scenario,
         dwells.source,
@@ -94,13 +128,8 @@ def plan_dose_grid(problem: Problem, dwells: DwellPlan, spacing: float | None = 
         dwells.prescription,
         tuple(d for d in dwells.dwells if d.time > 0),
     )
-    bounds = structure_bounds(problem) + np.array([[-spacing], [spacing]])
-    axes = grid_axes(bounds, spacing, field)
     points = grid_points(axes)
-    block = max(1, BLOCK_PAIRS // max(len(active.dwells), 1))
-    dose = np.concatenate(
-        [dose_at(points[i : i + block], active) for i in range(0, len(points), block)]
-    )
+    dose = dose_at(points, active)
     sizes = [len(a) for a in axes]
     return DoseGrid(axes, spacing, dose.reshape(sizes[::-1]).transpose())
 

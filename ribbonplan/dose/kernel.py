@@ -8,6 +8,7 @@ Every value comes from :func:`ribbonplan.dose.tg43.dose_rate_matrix` (the one TG
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -18,6 +19,11 @@ from .tg43 import MM_PER_CM, R_MIN_CM, dose_rate_matrix, reference_geometry_fact
 
 SECONDS_PER_HOUR = 3600.0
 CGY_PER_GY = 100.0
+#: Point-dwell pairs per block when a dose (or its bound) is evaluated at many points: the
+#: engine's temporaries, a few (points, dwells) float64 matrices, stay about 1 MB each, within
+#: the processor's caches (blocks of 20000 points, about 3.5 MB each with 22 dwells, took twice
+#: as long), and the memory of a dose at a million points is that of one block.
+BLOCK_PAIRS = 1 << 17
 
 
 def gy_per_second(rate_matrix: np.ndarray, air_kerma_strength: float) -> np.ndarray:
@@ -89,23 +95,39 @@ class DwellKernel:
 
     def dose(self, points: ArrayLike, times: ArrayLike) -> np.ndarray:
         """(N,) dose (Gy) at ``points`` (N, 3) (mm) of the dwell times ``times`` (M,) (s);
-        only the dwells with a time are evaluated."""
+        only the dwells with a time are evaluated, :data:`BLOCK_PAIRS` pairs at a time."""
         points = np.asarray(points, dtype=float).reshape(-1, 3)
         times = np.asarray(times, dtype=float)
         loaded = np.flatnonzero(times > 0)
         if len(loaded) == 0 or len(points) == 0:
             return np.zeros(len(points))
-        return self.rows(points, loaded) @ times[loaded]
+        return _blocks(points, len(loaded), lambda part: self.rows(part, loaded) @ times[loaded])
 
     def dose_bound(self, centres: ArrayLike, radius: float, times: ArrayLike) -> np.ndarray:
         """(N,) an upper bound (Gy) on the dose of the dwell times ``times`` (M,) (s) at every
         point within ``radius`` mm of each of ``centres`` (N, 3) (mm), from
-        :func:`rate_bound`."""
+        :func:`rate_bound`, :data:`BLOCK_PAIRS` pairs at a time."""
         centres = np.asarray(centres, dtype=float).reshape(-1, 3)
         times = np.asarray(times, dtype=float)
         loaded = np.flatnonzero(times > 0)
-        if len(loaded) == 0:
+        if len(loaded) == 0 or len(centres) == 0:
             return np.zeros(len(centres))
-        gap = distances(centres, self.positions[loaded])
-        per_u = rate_bound(self.source, np.maximum(gap - radius, 0.0))
-        return gy_per_second(per_u, self.air_kerma) @ times[loaded]
+        positions, weights = self.positions[loaded], times[loaded]
+
+        def bound(part: np.ndarray) -> np.ndarray:
+            gap = distances(part, positions)
+            per_u = rate_bound(self.source, np.maximum(gap - radius, 0.0))
+            return gy_per_second(per_u, self.air_kerma) @ weights
+
+        return _blocks(centres, len(loaded), bound)
+
+
+def _blocks(
+    points: np.ndarray, dwells: int, value: Callable[[np.ndarray], np.ndarray]
+) -> np.ndarray:
+    """``value(points)`` (N,) computed on blocks of ``points`` (N, 3) of :data:`BLOCK_PAIRS`
+    point-dwell pairs each (``dwells`` dwells a point)."""
+    block = max(1, BLOCK_PAIRS // max(dwells, 1))
+    if len(points) <= block:
+        return value(points)
+    return np.concatenate([value(points[i : i + block]) for i in range(0, len(points), block)])

@@ -30,6 +30,7 @@ generating rows of the primal: a point's row matters only where its dose passes 
 the LP starts with the tumours' coverage rows alone and, after each solve, adds the points
 whose dose at the solution passes their level (and, for a hard limit, the organ's points in
 its hottest 2 cm^3), until none does. The result is the optimum of the LP over all points.
+Each point's row is counted against the ``lp_entries`` work limit before it is built.
 """
 
 from __future__ import annotations
@@ -40,6 +41,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import ArrayLike
+
+from ribbonplan.limits import check_work
 
 from .kernel import DwellKernel
 from .lp import DualLP, DualSolution
@@ -204,6 +207,8 @@ class _Generation:
         self.penalties, self.caps = list(penalties), list(caps)
         self.terms = [_Term(p.initial()) for p in self.penalties]
         starts = [np.flatnonzero(t.included) for t in self.terms]
+        self.entries = 0
+        self._reserve(sum(len(index) for index in starts))
         first = [kernel.rows(p.points[i]) for p, i in zip(self.penalties, starts, strict=True)]
         coverage = [r for p, r in zip(self.penalties, first, strict=True) if p.under and r.size]
         mean = float(np.mean(np.vstack(coverage))) if coverage else 0.0
@@ -220,6 +225,19 @@ class _Generation:
         if price > 0 and neighbours is not None and len(neighbours):
             self.lp.add_pairs(neighbours, price)
 
+    def _reserve(self, points: int) -> None:
+        """Count ``points`` more points' entries in the LP (a dense row of every dwell, and
+        one more), refusing them past the ``lp_entries`` work limit before they are built."""
+        total = self.entries + points * (self.kernel.size + 1)
+        check_work(
+            "lp_entries",
+            total,
+            "coverage.grid",
+            f"entries in the dwell-time LP (its points x {self.kernel.size:,} candidate dwells)",
+            "a coarser coverage.grid, smaller organs or a larger step",
+        )
+        self.entries = total
+
     def _add_penalty_rows(self, penalty: Penalty, index: np.ndarray, rows=None) -> None:
         rows = self.kernel.rows(penalty.points[index]) if rows is None else rows
         levels = np.full(len(index), penalty.level / self.prescription)
@@ -232,6 +250,7 @@ class _Generation:
         for penalty, term in zip(self.penalties, self.terms, strict=True):
             index = term.take(self._passing(penalty, ~term.included, times))
             if len(index):
+                self._reserve(len(index))
                 self._add_penalty_rows(penalty, index)
             added += len(index)
         for k, (cap, term) in enumerate(zip(self.caps, self.cap_terms, strict=True)):
@@ -284,6 +303,7 @@ class _Generation:
         threshold = dose[order[min(reached, len(order) - 1)]] * (1 - CAP_MARGIN)
         index = term.take(dose >= threshold)
         if len(index):
+            self._reserve(len(index))
             rows = self.kernel.rows(cap.points[index]) * self.scale
             self.lp.add_cap_points(k, rows, cap.volumes[index] / cap.volume)
         return len(index)

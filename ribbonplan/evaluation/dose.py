@@ -43,6 +43,7 @@ from ribbonplan.dose.kernel import DwellKernel
 from ribbonplan.dose.optimize import Cap, Optimized, Penalty, Weights, optimize_dwell_times
 from ribbonplan.dose.statistics import D2CC_VOLUME
 from ribbonplan.errors import InputError
+from ribbonplan.limits import check_work
 from ribbonplan.plans import Plan
 from ribbonplan.problem import Problem
 
@@ -157,8 +158,10 @@ def candidate_dwells(
 
     Raises:
         InputError: naming ``tip_offset`` when it is longer than a ribbon's dwell segment.
+        WorkLimitError: naming ``step`` when the channels together have more candidates than
+            the ``dwells`` work limit.
     """
-    dwells = []
+    dwells: list[Dwell] = []
     for channel in channels:
         length = problem.ribbon(channel.ribbon).dwell_length
         if tip_offset > length + 1e-9:
@@ -168,6 +171,13 @@ def candidate_dwells(
                 f"dwell segment ({length:g} mm): no dwell position fits",
             )
         _, positions, directions = candidate_positions(channel.points, tip_offset, length, step)
+        check_work(
+            "dwells",
+            len(dwells) + len(positions),
+            "step",
+            "candidate dwells in the plan's channels",
+            "a larger step",
+        )
         for index, (p, u) in enumerate(zip(positions, directions, strict=True)):
             dwells.append(Dwell(channel.ribbon, channel.index, index, tuple(p), tuple(u)))
     return dwells
@@ -359,6 +369,7 @@ def plan_dose(problem: Problem, plan: Plan, options: DoseOptions | None = None) 
         treatment_day(options),
     )
     found = structures(problem)
+    check_dose_work(found, len(skeleton.dwells))
     kernel = DwellKernel(source, skeleton.positions, skeleton.directions, air_kerma)
     started = time.perf_counter()
     optimized, written, doses = _optimize(problem, found, kernel, skeleton, options)
@@ -367,6 +378,24 @@ def plan_dose(problem: Problem, plan: Plan, options: DoseOptions | None = None) 
     if options.robustness:
         report["robustness"] = robustness(found, written, channels)
     return DoseResult(written, optimized, found, doses, report, seconds, options, tuple(channels))
+
+
+def check_dose_work(found: Structures, dwells: int) -> None:
+    """Refuse a dose whose structures' points (all of them, the LP's and the report's) times
+    ``dwells`` candidate dwells pass the ``dose_pairs`` work limit, naming the organ that
+    holds most of the points, else ``coverage.grid``."""
+    counts = {"coverage.grid": len(found.tumour_points) + len(found.mucosa) + len(found.falloff)}
+    for i, organ in enumerate(found.organs):
+        counts[f"organs[{i}] ({organ.organ.name})"] = len(organ.points) + len(organ.lp_points)
+    points = sum(counts.values())
+    check_work(
+        "dose_pairs",
+        float(points) * dwells,
+        max(counts, key=lambda name: counts[name]),
+        f"point-dwell pairs ({points:,} points of the tumours, organs, mucosa and normal "
+        f"tissue x {dwells:,} candidate dwells)",
+        "a coarser coverage.grid, smaller organs or a larger step",
+    )
 
 
 def _optimize(

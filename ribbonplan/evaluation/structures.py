@@ -104,7 +104,9 @@ class Structures:
 
 
 def structures(problem: Problem) -> Structures:
-    """The points of every structure of ``problem`` (see the module docstring)."""
+    """The points of every structure of ``problem`` (see the module docstring); the organs'
+    grids are checked against the work limits first, as the tumours' are."""
+    meshes = organ_meshes(problem)
     points = tumour_points(problem)
     mucosa, area, normals = mucosa_points(problem)
     return Structures(
@@ -112,7 +114,7 @@ def structures(problem: Problem) -> Structures:
         tumour_labels=tumour_labels(problem, points),
         tumour_names=[tumour.label for tumour in problem.tumors],
         spacing=problem.coverage_grid,
-        organs=organ_points(problem),
+        organs=organ_points(problem, meshes),
         mucosa=mucosa,
         mucosa_area=area,
         mucosa_normals=normals,
@@ -144,21 +146,39 @@ def _members(index: np.ndarray, of: np.ndarray) -> np.ndarray:
     return np.isin(np.ravel_multi_index(tuple((index - low).T), tuple(size)), keys)
 
 
-def organ_points(problem: Problem) -> list[OrganPoints]:
-    """Each organ at risk of the scenario with its cell centres (mm) on the coverage grid
-    and on the LP's grid; the cells are counted against the ``grid_points`` work limit."""
+def organ_meshes(problem: Problem) -> list[trimesh.Trimesh]:
+    """Each organ at risk's mesh, in the scenario's order, once the grid points of their
+    bounding boxes at the coverage grid, all organs together, are within the ``grid_points``
+    work limit (the first organ past it is named)."""
     base_dir = problem.source.parent if problem.source is not None else Path.cwd()
     spacing = problem.coverage_grid
-    found = []
+    meshes: list[trimesh.Trimesh] = []
+    total = 0.0
     for i, organ in enumerate(problem.scenario.organs):
         mesh = shape_mesh(organ.shape, f"organs[{i}] ({organ.name})", base_dir)
+        total += grid_box_size(mesh, spacing)
+        boxes = "the organ's bounding box" if i == 0 else f"the boxes of organs[0] to [{i}]"
         check_work(
             "grid_points",
-            grid_box_size(mesh, spacing),
+            total,
             f"organs[{i}] ({organ.name})",
-            f"grid points in the organ's bounding box at {spacing:g} mm",
-            "a smaller organ or a coarser coverage.grid",
+            f"grid points in {boxes} at {spacing:g} mm",
+            "fewer or smaller organs or a coarser coverage.grid",
         )
+        meshes.append(mesh)
+    return meshes
+
+
+def organ_points(
+    problem: Problem, meshes: list[trimesh.Trimesh] | None = None
+) -> list[OrganPoints]:
+    """Each organ at risk of the scenario with its cell centres (mm) on the coverage grid
+    and on the LP's grid; ``meshes``: their :func:`organ_meshes` (default: found here, the
+    cells counted against the ``grid_points`` work limit)."""
+    spacing = problem.coverage_grid
+    meshes = organ_meshes(problem) if meshes is None else meshes
+    found = []
+    for organ, mesh in zip(problem.scenario.organs, meshes, strict=True):
         fine = grid_points_inside(mesh, spacing, offset=0.5)
         coarse = grid_points_inside(mesh, max(ORGAN_LP_GRID, spacing), offset=0.5)
         found.append(OrganPoints(organ, fine, spacing, coarse))

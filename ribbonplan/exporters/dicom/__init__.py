@@ -38,7 +38,7 @@ from ribbonplan.dose.dwells import (
     check_dwells,
     check_source,
 )
-from ribbonplan.dose.grid import plan_dose_grid
+from ribbonplan.dose.grid import dose_grid_axes, plan_dose_grid
 from ribbonplan.errors import InputError
 from ribbonplan.geometry.shapes import from_manifold, shape_mesh, to_manifold
 from ribbonplan.io.files import staged_directory
@@ -175,6 +175,8 @@ def export_dicom(
     Raises:
         InputError: an option is unusable, the plan has no solved ribbon or does not match
             the scenario, or ``dwells`` is not of this scenario and plan.
+        WorkLimitError: the RT Dose of ``dwells`` would be past a work limit (checked
+            before anything is built).
     """
     started = time.perf_counter()
     options = options or DicomOptions()
@@ -186,6 +188,7 @@ def export_dicom(
     channels = plan_channels(problem, plan, corner_radius(lumen))
     if dwells is not None:
         check_dwells(problem, channels, dwells)
+        dose_grid_axes(problem, dwells, dwells_field="dwells")  # the RT Dose's work
     study = Study(options.patient_id, options.patient_name, problem.name)
     rois = _rois(problem, channels, lumen)
     volume, images = _ct(rois, options, study)
