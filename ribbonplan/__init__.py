@@ -34,6 +34,7 @@ _FACE = {
     "plan_dose": "ribbonplan.pipeline",
     "export": "ribbonplan.pipeline",
     "export_dicom": "ribbonplan.pipeline",
+    "export_dose": "ribbonplan.pipeline",
 }
 
 __all__ = ["__version__", *_FACE]

@@ -52,6 +52,11 @@ class WorkLimitError(InputError):
     limit of :mod:`ribbonplan.limits`; the message names the limit that allows more."""
 
 
+class LimitsMissedError(InputError):
+    """The organ limits at risk leave V100 below the least asked for (``min_v100``), so the
+    dose is not written; the message names the binding limits and the V100 reached."""
+
+
 class OutputError(RibbonplanError):
     """An output path cannot be used: it is an input, a folder where a file is wanted (or the
     reverse), or not writable.

@@ -29,9 +29,8 @@ if TYPE_CHECKING:
     from ribbonplan.dose.dwells import DwellPlan
     from ribbonplan.evaluation.coverage import Coverage
     from ribbonplan.evaluation.dose import DoseOptions, DoseResult
-    from ribbonplan.exporters import ExportReport
+    from ribbonplan.exporters import ExportOptions, ExportReport
     from ribbonplan.exporters.dicom import DicomOptions, DicomReport
-    from ribbonplan.schema import Printing
 
 __all__ = [
     "INITS",
@@ -41,6 +40,7 @@ __all__ = [
     "coverage",
     "export",
     "export_dicom",
+    "export_dose",
     "mark_failed",
     "plan",
     "run",
@@ -202,37 +202,52 @@ def plan_dose(
 
 
 def export(
-    problem: Problem,
-    plan: Plan,
-    out_dir: str | Path,
-    *,
-    printing: Printing | None = None,
-    allow_thin_walls: bool = False,
-    transfer_tube: float = 0.0,
+    problem: Problem, plan: Plan, out_dir: str | Path, *, options: ExportOptions | None = None
 ) -> ExportReport:
     """Verify ``plan``, then write every output (STL to print, lumens, ribbon solids, 3D
-    Slicer markups, ``channels.csv``, viewer) of its solved ribbons into ``out_dir``.
-
-    Args:
-        problem: the loaded scenario.
-        plan: a plan of it.
-        out_dir: the folder to write into (created; replaced atomically).
-        printing: the printing profile (catheter, lumen and least wall, mm); the scenario's
-            if ``None`` (:func:`ribbonplan.printing.profile_with` overrides some values).
-        allow_thin_walls: export even when a wall is thinner than the profile's ``min_wall``.
-        transfer_tube: the afterloader's transfer tube up to the entry face (mm; 0: not
-            given), added to the channels' inner and effective lengths in ``channels.csv``.
+    Slicer markups, ``channels.csv``, viewer) of its solved ribbons into ``out_dir`` (created;
+    replaced atomically). ``options`` (:class:`ribbonplan.exporters.ExportOptions`) sets the
+    printing profile (mm), whether thin walls are allowed and the transfer tube (mm).
 
     Raises:
         InvalidPlanError: the plan breaks a rule; nothing is written.
-        ThinWallError: a wall would be thinner than ``min_wall``; nothing is written.
+        ThinWallError: a wall would be thinner than the profile's ``min_wall``; nothing is written.
     """
     from ribbonplan.exporters import export_plan
 
     report = verify_plan(problem, plan)
     if not report.valid:
         raise InvalidPlanError(report)
-    return export_plan(problem, plan, out_dir, printing, allow_thin_walls, transfer_tube)
+    return export_plan(problem, plan, out_dir, options)
+
+
+def export_dose(
+    problem: Problem,
+    plan: Plan,
+    out_dir: str | Path,
+    *,
+    options: DoseOptions | None = None,
+    allow_missed_limits: bool = False,
+    nrrd: bool = False,
+) -> DoseResult:
+    """:func:`plan_dose`, then its folder written into ``out_dir`` (all or nothing; see
+    :mod:`ribbonplan.exporters.dose_folder`): ``dwells.json``, ``dose.json``, the DVH, the
+    viewer and, with ``nrrd``, ``dose.nrrd``. Units: mm, s, Gy, U.
+
+    Raises:
+        LimitsMissedError: the organ limits leave V100 below ``options.min_v100`` and not
+            ``allow_missed_limits``; nothing is written.
+        InputError: an option is unusable, naming the parameter.
+    """
+    from ribbonplan.evaluation.dose import check_limits_met
+    from ribbonplan.exporters.dose_folder import write_dose_folder
+
+    result = plan_dose(problem, plan, options)
+    check_limits_met(result, allow_missed_limits)
+    tumours_and_organs = result.dvh_samples()
+    document = result.to_dict()
+    write_dose_folder(problem, plan, result.dwells, document, tumours_and_organs, out_dir, nrrd)
+    return result
 
 
 def export_dicom(

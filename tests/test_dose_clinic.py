@@ -16,11 +16,13 @@ import pytest
 from ribbonplan.cli import main
 from ribbonplan.dose.decay import calibration
 from ribbonplan.dose.statistics import d2cc
+from ribbonplan.errors import LimitsMissedError
 from ribbonplan.evaluation.dose import DoseOptions, plan_dose
 from ribbonplan.evaluation.structures import mucosa_points, organ_points
 from ribbonplan.geometry.inside import grid_points_inside, inside_mask
 from ribbonplan.io.plan import read_plan, write_plan
 from ribbonplan.io.scenario import load_scenario
+from ribbonplan.pipeline import export_dose
 from ribbonplan.pipeline import plan as plan_of
 
 from .independent_dose import dose_from_file
@@ -111,8 +113,13 @@ def test_a_limit_that_costs_coverage_is_refused_or_written_on_request(planned, t
     error = capsys.readouterr().err.strip()
     assert code == 6 and not (tmp_path / "out").exists()
     assert "\n" not in error and "rectum D2cc <= 3.5 Gy" in error and "V100 at" in error
+    assert "below --min-v100 95%" in error and "--allow-missed-limits writes" in error
+    with pytest.raises(LimitsMissedError, match=r"below min_v100 95%.*allow_missed_limits"):
+        export_dose(load_scenario(tight), read_plan(plan), tmp_path / "out")  # its own words
+    assert not (tmp_path / "out").exists()
     code, document = dose(tight, plan, tmp_path / "out", "--allow-missed-limits")
     assert code == 0 and document["statistics"]["all"]["V100"] < 0.95
+    assert "ribbonplan: warning: the organ limits leave V100" in capsys.readouterr().err
     assert document["optimizer"]["binding_limits"] == ["rectum"]
     assert all(organ["within_limit"] for organ in document["organs"])
     code, soft = dose(tight, plan, tmp_path / "soft", "--soft-organs")

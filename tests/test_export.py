@@ -17,7 +17,7 @@ import trimesh
 from ribbonplan.channels import plan_channels
 from ribbonplan.cli import main
 from ribbonplan.errors import InputError
-from ribbonplan.exporters import PAST_ENTRY, export_plan
+from ribbonplan.exporters import PAST_ENTRY, ExportOptions, export_plan
 from ribbonplan.exporters import bundle as export_module
 from ribbonplan.exporters.slicer import MARKUPS_SCHEMA
 from ribbonplan.exporters.stl import LUMEN_SIDES, PLANE_GAP, corner_radius, off_the_plane
@@ -300,7 +300,9 @@ def twisted():
 def test_wide_lumens_merge_and_stay_watertight(twisted, tmp_path):
     problem, plan = twisted
     wide = Printing(lumen=3.0)
-    report = export_plan(problem, plan, tmp_path / "wide", wide, allow_thin_walls=True)
+    report = export_plan(
+        problem, plan, tmp_path / "wide", ExportOptions(printing=wide, allow_thin_walls=True)
+    )
     lumens = load(report, "channels.stl")
     assert lumens.is_watertight and lumens.body_count == 3  # one merged body per ribbon
     assert report.walls.between_lumens < 0
@@ -332,7 +334,7 @@ def test_failed_export_leaves_the_folder_as_it_was(twisted, tmp_path, monkeypatc
 
     monkeypatch.setattr(export_module, "write_png", broken)
     with pytest.raises(RuntimeError, match="disk full"):
-        export_plan(problem, plan, out, Printing(catheter=1.5, lumen=1.5))
+        export_plan(problem, plan, out, ExportOptions(printing=Printing(catheter=1.5, lumen=1.5)))
     after = {p.relative_to(out): p.read_bytes() for p in out.rglob("*") if p.is_file()}
     assert after == before
     assert [p.name for p in tmp_path.iterdir()] == ["out"]
@@ -359,7 +361,7 @@ def test_unusable_lumen_is_refused_by_the_profile(lumen):
 def test_lumen_wider_than_the_bends_is_an_input_error(twisted, tmp_path):
     problem, plan = twisted
     with pytest.raises(InputError, match=r"^lumen: "):
-        export_plan(problem, plan, tmp_path / "out", Printing(lumen=25.0))
+        export_plan(problem, plan, tmp_path / "out", ExportOptions(printing=Printing(lumen=25.0)))
     assert not (tmp_path / "out").exists()
 
 

@@ -15,7 +15,7 @@ import yaml
 
 from ribbonplan.cli import main
 from ribbonplan.errors import ScenarioError
-from ribbonplan.exporters import ThinWallError, export_plan
+from ribbonplan.exporters import ExportOptions, ThinWallError, export_plan
 from ribbonplan.io.plan import write_plan
 from ribbonplan.io.scenario import load_scenario, resolve_scenario_path
 from ribbonplan.printing import printability_problems, profile_with
@@ -115,11 +115,19 @@ def test_walls_agree_with_an_independent_trimesh_measure(exported):
 def test_a_thin_wall_is_refused_and_nothing_is_written(fig8, tmp_path):
     problem, plan = fig8
     with pytest.raises(ThinWallError, match=r"between ch\d\d \(t\w+\[\d\]\) and ch\d\d") as e:
-        export_plan(problem, plan, tmp_path / "thin", Printing(catheter=2.0, lumen=2.0))
+        export_plan(
+            problem,
+            plan,
+            tmp_path / "thin",
+            ExportOptions(printing=Printing(catheter=2.0, lumen=2.0)),
+        )
     assert "0.483 mm, less than min_wall 0.6 mm" in str(e.value) and len(e.value.walls) == 30
     assert not (tmp_path / "thin").exists()
     report = export_plan(
-        problem, plan, tmp_path / "thin", Printing(lumen=2.0), allow_thin_walls=True
+        problem,
+        plan,
+        tmp_path / "thin",
+        ExportOptions(printing=Printing(lumen=2.0), allow_thin_walls=True),
     )
     assert len(report.walls.below(0.6)) == 30 and report.path("implant_with_channels.stl").exists()
 

@@ -40,7 +40,7 @@ from ribbonplan.errors import InputError, RibbonplanError
 from ribbonplan.io.builtin import builtin_scenarios
 from ribbonplan.limits import WorkLimits, set_work_limits, work_limits
 
-from .common import EXIT_BAD_INPUT, WORK_LIMIT_FLAGS, with_options
+from .common import WORK_LIMIT_FLAGS, exit_code_of, with_options
 
 #: Every command, with its one-line help; ``ribbonplan.cli.<command>`` implements it.
 COMMANDS: dict[str, str] = {
@@ -140,6 +140,6 @@ def main(argv: Sequence[str] | None = None) -> int:
     except RibbonplanError as error:
         shown = _with_flag(error, args.flags)
         print(f"ribbonplan {args.command}: error: {one_line(str(shown))}", file=sys.stderr)
-        return getattr(error, "exit_code", EXIT_BAD_INPUT)
+        return exit_code_of(error)
     finally:
         set_work_limits(**vars(before))

@@ -6,16 +6,24 @@ from __future__ import annotations
 
 import argparse
 import re
+import sys
 from collections.abc import Iterable
 from contextlib import contextmanager
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from ribbonplan.errors import InputError, PlanFormatError, WorkLimitError
+from ribbonplan.errors import (
+    InputError,
+    LimitsMissedError,
+    PlanFormatError,
+    RibbonplanError,
+    WorkLimitError,
+)
 
 if TYPE_CHECKING:
     from rich.console import Console
 
+    from ribbonplan.evaluation.dose import DoseResult
     from ribbonplan.plans import Plan
     from ribbonplan.problem import Problem
 
@@ -33,6 +41,7 @@ PIPED_WIDTH = 1000
 #: Each command's ``FLAGS`` (:func:`flags_of`) holds those of its own options.
 PARAMETER_FLAGS = {
     "air_kerma": "--air-kerma",
+    "allow_missed_limits": "--allow-missed-limits",
     "allow_thin_walls": "--allow-thin-walls",
     "calibration_date": "--calibration-date",
     "dwells": "--dwells",
@@ -89,8 +98,6 @@ def flags_of(*names: str) -> dict[str, str]:
 def stdout_console() -> Console:
     """A rich console on stdout: the terminal's width on a terminal, else
     :data:`PIPED_WIDTH`, so that tables printed to a file or a pipe are whole."""
-    import sys
-
     from rich.console import Console
 
     return Console(width=None if sys.stdout.isatty() else PIPED_WIDTH)
@@ -210,6 +217,22 @@ def check_output(
 
 def _plan_inputs(args: argparse.Namespace) -> list[Path]:
     return [Path(args.plan)] if getattr(args, "plan", None) else []
+
+
+def exit_code_of(error: RibbonplanError) -> int:
+    """The exit code of a command that stopped on ``error``: 6 for organ limits missed
+    (:class:`~ribbonplan.errors.LimitsMissedError`), else 1."""
+    return EXIT_LIMITS_MISSED if isinstance(error, LimitsMissedError) else EXIT_BAD_INPUT
+
+
+def warn_if_missed(result: DoseResult, flags: dict[str, str]) -> None:
+    """A warning on stderr, in the words of ``flags``, when the organ limits left ``result``'s
+    V100 below the least asked for (written with ``--allow-missed-limits``)."""
+    from ribbonplan.evaluation.dose import check_limits_met
+
+    text = check_limits_met(result, allowed=True)
+    if text is not None:
+        print(f"ribbonplan: warning: {with_options(text, flags)}", file=sys.stderr, flush=True)
 
 
 def warn_if_not_printable(problem: Problem, console: Console) -> None:

@@ -13,6 +13,7 @@ from pathlib import Path
 from ribbonplan import checks
 from ribbonplan.design import DesignOptions, design
 from ribbonplan.design.output import output_names, write_design
+from ribbonplan.evaluation.dose import check_limits_met
 
 from .common import (
     EXIT_OK,
@@ -22,11 +23,11 @@ from .common import (
     naming_file,
     quiet_argument,
     stdout_console,
+    warn_if_missed,
 )
-from .dose import refuse_missed
 
 #: The options of the library parameters its errors may name.
-FLAGS = flags_of("workers", "scheduler")
+FLAGS = flags_of("workers", "scheduler", "allow_missed_limits")
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -86,8 +87,9 @@ def run(args: argparse.Namespace) -> int:
     say = None if args.quiet else (lambda text: print(f"design: {text}", file=sys.stderr))
     with naming_file(problem.source):
         result = design(problem, options, say)
-        refuse_missed(result.dose, args.allow_missed_limits)
+        check_limits_met(result.dose, args.allow_missed_limits)
         written = write_design(problem, result, args.out)
+    warn_if_missed(result.dose, FLAGS)
     if not args.quiet:
         _summarise(result, written)
     return EXIT_OK

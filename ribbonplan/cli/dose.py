@@ -1,7 +1,7 @@
 """``ribbonplan dose SCENARIO PLAN --out DIR``: optimized dwell times and the clinic's report.
 
-The dose is :func:`ribbonplan.evaluation.dose.plan_dose`, the folder
-:func:`ribbonplan.exporters.dose_folder.write_dose_folder` (all or nothing). When the organ
+One call of :func:`ribbonplan.pipeline.export_dose`: the dose of
+:func:`ribbonplan.evaluation.dose.plan_dose`, its folder written all or nothing. When the organ
 limits leave V100 below ``--min-v100``, the command names the binding limit and the V100 it
 reached, writes nothing and exits 6, unless ``--allow-missed-limits``. Units: mm, s, Gy, U.
 """
@@ -10,24 +10,14 @@ from __future__ import annotations
 
 import argparse
 import json
-import sys
 from pathlib import Path
 
 from ribbonplan.dose.dwells import DEFAULT_AIR_KERMA, DEFAULT_PRESCRIPTION, DEFAULT_SOURCE
 from ribbonplan.dose.optimize import Weights
-from ribbonplan.errors import RibbonplanError
-from ribbonplan.evaluation.dose import (
-    DEFAULT_MIN_DWELL_TIME,
-    DEFAULT_MIN_V100,
-    STEPS,
-    DoseOptions,
-    DoseResult,
-    plan_dose,
-)
-from ribbonplan.exporters.dose_folder import OUTPUT_NAMES, report_tables, write_dose_folder
+from ribbonplan.evaluation.dose import DEFAULT_MIN_DWELL_TIME, DEFAULT_MIN_V100, STEPS, DoseOptions
+from ribbonplan.exporters.dose_folder import OUTPUT_NAMES, report_tables
 
 from .common import (
-    EXIT_LIMITS_MISSED,
     EXIT_OK,
     check_output,
     flags_of,
@@ -36,6 +26,7 @@ from .common import (
     naming_file,
     scenario_arguments,
     stdout_console,
+    warn_if_missed,
 )
 
 #: The option of each weight of :class:`ribbonplan.dose.optimize.Weights` and its help.
@@ -65,13 +56,8 @@ FLAGS = flags_of(
     "treatment_date",
     "min_v100",
     "soft_organs",
+    "allow_missed_limits",
 ) | {f"weights.{name}": flag for name, (flag, _) in WEIGHT_OPTIONS.items()}
-
-
-class LimitsMissedError(RibbonplanError):
-    """The organ limits leave V100 below the coverage asked for (exit 6)."""
-
-    exit_code = EXIT_LIMITS_MISSED
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -201,6 +187,7 @@ def options_of(args: argparse.Namespace) -> DoseOptions:
 def run(args: argparse.Namespace) -> int:
     """Plan the dose, refuse missed limits, write the folder and print the report."""
     from ribbonplan.evaluation.dose import check_options
+    from ribbonplan.pipeline import export_dose
 
     options = options_of(args)
     check_options(options)
@@ -208,40 +195,20 @@ def run(args: argparse.Namespace) -> int:
     check_output(args, problem, args.out, folder=True, writes=OUTPUT_NAMES)
     plan = load_plan(args, problem)
     with naming_file(problem.source):
-        result = plan_dose(problem, plan, options)
-        refuse_missed(result, args.allow_missed_limits)
-        document = result.to_dict()
-        write_dose_folder(
-            problem, plan, result.dwells, document, result.dvh_samples(), args.out, args.nrrd
+        result = export_dose(
+            problem,
+            plan,
+            args.out,
+            options=options,
+            allow_missed_limits=args.allow_missed_limits,
+            nrrd=args.nrrd,
         )
+    warn_if_missed(result, FLAGS)
+    document = result.to_dict()
     if args.json:
         print(json.dumps(document, indent=1))
     else:
-        _print(document)
+        console = stdout_console()
+        for item in report_tables(document):
+            console.print(item, highlight=False)
     return EXIT_OK
-
-
-def refuse_missed(result: DoseResult, allowed: bool) -> None:
-    """Raise :class:`LimitsMissedError` (exit 6) naming the binding organ limits and the V100
-    reached when they leave V100 below the least asked for; with ``allowed``, a warning."""
-    missed = result.missed
-    if not missed:
-        return
-    v100, least = result.statistics["all"]["V100"], result.options.min_v100
-    binding = ", ".join(f"{name} D2cc <= {_limit(result, name):g} Gy" for name in missed)
-    text = f"the organ limits leave V100 at {v100:.1%}, below --min-v100 {least:.0%}"
-    text += f"; binding: {binding}"
-    if not allowed:
-        raise LimitsMissedError(f"{text} (nothing written; --allow-missed-limits writes the plan)")
-    print(f"ribbonplan: warning: {text}", file=sys.stderr, flush=True)
-
-
-def _limit(result: DoseResult, name: str) -> float:
-    return next(o["limit_D2cc"] for o in result.organs if o["name"] == name)
-
-
-def _print(document: dict) -> None:
-
-    console = stdout_console()
-    for item in report_tables(document):
-        console.print(item, highlight=False)

@@ -7,7 +7,7 @@ import logging
 import sys
 
 from ribbonplan.errors import InputError
-from ribbonplan.exporters import OUTPUT_NAMES, ThinWallError
+from ribbonplan.exporters import OUTPUT_NAMES, ExportOptions, ThinWallError
 from ribbonplan.pipeline import InvalidPlanError, export
 from ribbonplan.printing import profile_with
 from ribbonplan.schema import Printing
@@ -79,14 +79,12 @@ def run(args: argparse.Namespace) -> int:
     console = stdout_console()
     try:
         with naming_plan(args):
-            exported = export(
-                problem,
-                plan,
-                args.out,
+            options = ExportOptions(
                 printing=printing,
                 allow_thin_walls=args.allow_thin_walls,
                 transfer_tube=args.transfer_tube,
             )
+            exported = export(problem, plan, args.out, options=options)
     except InvalidPlanError as error:
         print_report(error.report, console)
         console.print("nothing exported: the plan breaks the rules above", markup=False)

@@ -42,7 +42,7 @@ from ribbonplan.dose.dwells import (
 from ribbonplan.dose.kernel import DwellKernel
 from ribbonplan.dose.optimize import Cap, Optimized, Penalty, Weights, optimize_dwell_times
 from ribbonplan.dose.statistics import D2CC_VOLUME
-from ribbonplan.errors import InputError
+from ribbonplan.errors import InputError, LimitsMissedError
 from ribbonplan.plans import Plan
 from ribbonplan.problem import Problem
 
@@ -333,6 +333,29 @@ class DoseResult:
         if v100 is None or math.isnan(v100) or v100 >= self.options.min_v100:
             return []
         return self.optimized.binding
+
+
+def check_limits_met(result: DoseResult, allowed: bool = False) -> str | None:
+    """``None`` when the organ limits leave V100 at least ``result.options.min_v100``; else
+    the words naming the binding limits (Gy) and the V100 reached, returned with ``allowed``
+    (a warning to show) and raised without.
+
+    Raises:
+        LimitsMissedError: the limits are missed and not ``allowed``; nothing should be
+            written (``allow_missed_limits`` would write the plan).
+    """
+    if not result.missed:
+        return None
+    v100, least = result.statistics["all"]["V100"], result.options.min_v100
+    limits = {o["name"]: o["limit_D2cc"] for o in result.organs}
+    binding = ", ".join(f"{name} D2cc <= {limits[name]:g} Gy" for name in result.missed)
+    text = f"the organ limits leave V100 at {v100:.1%}, below min_v100 {least:.0%}"
+    text += f"; binding: {binding}"
+    if not allowed:
+        raise LimitsMissedError(
+            "", f"{text} (nothing written; allow_missed_limits writes the plan)"
+        )
+    return text
 
 
 def plan_dose(problem: Problem, plan: Plan, options: DoseOptions | None = None) -> DoseResult:

@@ -69,6 +69,7 @@ __all__ = [
     "SLICER_DIR",
     "VIEW_HTML",
     "VIEW_PNG",
+    "ExportOptions",
     "ExportReport",
     "ThinWallError",
     "export_plan",
@@ -107,6 +108,23 @@ class ThinWallError(RibbonplanError):
             f"min_wall {min_wall:g} mm{others}; nothing exported (allow_thin_walls exports "
             "anyway)"
         )
+
+
+@dataclass(frozen=True, kw_only=True)
+class ExportOptions:
+    """How :func:`export_plan` prints the plan; every field has a default.
+
+    Attributes:
+        printing: the printing profile (catheter, lumen and least wall, mm); the scenario's if
+            ``None`` (:func:`ribbonplan.printing.profile_with` overrides some values).
+        allow_thin_walls: export even when a wall is thinner than the profile's ``min_wall``.
+        transfer_tube: the afterloader's transfer tube up to the entry face (mm; 0: not
+            given), added to the channels' inner and effective lengths in ``channels.csv``.
+    """
+
+    printing: Printing | None = None
+    allow_thin_walls: bool = False
+    transfer_tube: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -157,19 +175,14 @@ class ExportReport:
 
 
 def export_plan(
-    problem: Problem,
-    plan: Plan,
-    out_dir: str | Path,
-    printing: Printing | None = None,
-    allow_thin_walls: bool = False,
-    transfer_tube: float = 0.0,
+    problem: Problem, plan: Plan, out_dir: str | Path, options: ExportOptions | None = None
 ) -> ExportReport:
-    """Export the solved ribbons of ``plan`` into ``out_dir`` (see the module docstring).
+    """Export the solved ribbons of ``plan`` into ``out_dir`` (see the module docstring), as
+    ``options`` say (:class:`ExportOptions`: the printing profile, thin walls, the transfer
+    tube in mm).
 
-    The plan is not verified here (``ribbonplan export`` verifies it first). ``printing`` is
-    the profile (mm; the scenario's when ``None``); its lumen is the diameter cut.
-    ``transfer_tube`` (mm, 0: not given) is the afterloader's transfer tube up to the entry
-    face, added to every channel's inner and effective length in ``channels.csv``.
+    The plan is not verified here (``ribbonplan export`` verifies it first). The profile's
+    lumen is the diameter cut.
 
     Raises:
         InputError: the lumen diameter or the transfer tube length is unusable, the plan has
@@ -178,16 +191,17 @@ def export_plan(
             and ``allow_thin_walls`` is False.
     """
     started = time.perf_counter()
-    printing = printing or problem.scenario.printing
+    options = options or ExportOptions()
+    printing = options.printing or problem.scenario.printing
     lumen = printing.lumen
     check_lumen(problem, lumen)
-    transfer_tube = check_transfer_tube(transfer_tube)
+    transfer_tube = check_transfer_tube(options.transfer_tube)
     if not any(ribbon.status == SOLVED for ribbon in plan.ribbons):
         raise InputError("ribbons", "the plan has no solved ribbon to export")
     channels = plan_channels(problem, plan, corner_radius(lumen))
     walls = measure_walls(problem, channels, lumen, WALL_REPORT_FACTOR * printing.min_wall)
     thin = walls.below(printing.min_wall)
-    if thin and not allow_thin_walls:
+    if thin and not options.allow_thin_walls:
         raise ThinWallError(thin, printing.min_wall)
     solids = _Solids.build(problem, plan, channels, lumen)
     target = Path(out_dir)
