@@ -97,32 +97,32 @@ def solved_ribbon(
     """The solved ribbon of ``spec`` with (T+1, 4, 4) ``poses`` (mm) and (T, 3) ``steps``
     ``(s, k, w)`` (mm, rad, rad); ``extra`` holds statistics written with it."""
     return RibbonPlan(
-        spec.name,
-        SOLVED,
-        spec.channels,
-        spec.width,
-        spec.thickness,
-        spec.dwell_length,
-        np.asarray(poses, float),
-        np.asarray(steps, float).reshape(-1, 3),
-        None,
-        extra or {},
+        name=spec.name,
+        status=SOLVED,
+        channels=spec.channels,
+        width=spec.width,
+        thickness=spec.thickness,
+        dwell_length=spec.dwell_length,
+        poses=np.asarray(poses, float),
+        steps=np.asarray(steps, float).reshape(-1, 3),
+        reason=None,
+        extra=extra or {},
     )
 
 
 def failed_ribbon(spec: RibbonSpec, reason: str, extra: dict[str, Any] | None = None) -> RibbonPlan:
     """The failed ribbon of ``spec`` (no poses, no steps) with the ``reason`` it failed."""
     return RibbonPlan(
-        spec.name,
-        FAILED,
-        spec.channels,
-        spec.width,
-        spec.thickness,
-        spec.dwell_length,
-        np.zeros((0, 4, 4)),
-        np.zeros((0, 3)),
-        reason,
-        extra or {},
+        name=spec.name,
+        status=FAILED,
+        channels=spec.channels,
+        width=spec.width,
+        thickness=spec.thickness,
+        dwell_length=spec.dwell_length,
+        poses=np.zeros((0, 4, 4)),
+        steps=np.zeros((0, 3)),
+        reason=reason,
+        extra=extra or {},
     )
 
 

@@ -314,7 +314,9 @@ def optimize_dwell_times(
     weights = weights or Weights()
     m = kernel.size
     if m == 0 or not any(p.under and p.initial().any() for p in penalties):
-        return Optimized(np.zeros(m), True, "nothing to optimize", 0.0)
+        return Optimized(
+            times=np.zeros(m), optimal=True, status="nothing to optimize", objective=0.0
+        )
     generation = _Generation(kernel, penalties, caps, prescription, weights, neighbours)
     fixed = np.zeros(m, dtype=bool)
     rounds = iterations = 0
@@ -323,7 +325,13 @@ def optimize_dwell_times(
         solution = generation.lp.solve()
         rounds, iterations = rounds + 1, iterations + solution.iterations
         if not solution.optimal:
-            return Optimized(np.zeros(m), False, solution.status, math.nan, rounds=rounds)
+            return Optimized(
+                times=np.zeros(m),
+                optimal=False,
+                status=solution.status,
+                objective=math.nan,
+                rounds=rounds,
+            )
         times = np.where(fixed, 0.0, solution.tau * generation.t_ref)
         times[times < 1e-9 * generation.t_ref] = 0.0
         if generation.add_passing(times):

@@ -372,14 +372,14 @@ def plan_dose(problem: Problem, plan: Plan, options: DoseOptions | None = None) 
     tip = source.tip_offset_mm if options.tip_offset is None else options.tip_offset
     channels = plan_channels(problem, plan, END_RADIUS)
     skeleton = DwellPlan(
-        problem.name,
-        options.source,
-        air_kerma,
-        options.prescription,
-        tuple(candidate_dwells(problem, channels, options.step, tip)),
-        Delivery(options.step, tip, options.min_dwell_time),
-        calibrated,
-        treatment_day(options),
+        scenario=problem.name,
+        source=options.source,
+        air_kerma_strength=air_kerma,
+        prescription=options.prescription,
+        dwells=tuple(candidate_dwells(problem, channels, options.step, tip)),
+        delivery=Delivery(options.step, tip, options.min_dwell_time),
+        calibration=calibrated,
+        treatment_date=treatment_day(options),
     )
     found = structures(problem)
     kernel = DwellKernel(source, skeleton.positions, skeleton.directions, air_kerma)
@@ -389,7 +389,16 @@ def plan_dose(problem: Problem, plan: Plan, options: DoseOptions | None = None) 
     report = dose_report(problem, found, written, channels, doses)
     if options.robustness:
         report["robustness"] = robustness(found, written, channels)
-    return DoseResult(written, optimized, found, doses, report, seconds, options, tuple(channels))
+    return DoseResult(
+        dwells=written,
+        optimized=optimized,
+        structures=found,
+        doses=doses,
+        report=report,
+        seconds=seconds,
+        options=options,
+        channels=tuple(channels),
+    )
 
 
 def _optimize(

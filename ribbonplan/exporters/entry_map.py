@@ -127,7 +127,9 @@ def _draw_face(canvas: _Canvas, entry: EntryRegion) -> None:
     if entry.kind == "disk":
         centre = canvas.at(np.zeros(2))
         radius = entry.radius * canvas.scale
-        canvas.items.append(Item("circle", centre[None], radius, stroke="black", width=0.5))
+        canvas.items.append(
+            Item(kind="circle", points=centre[None], radius=radius, stroke="black", width=0.5)
+        )
     else:
         outline = canvas.at(plane_coordinates(entry, entry.outline()))
         canvas.items.append(Item("polygon", outline, stroke="black", width=0.5))
@@ -168,7 +170,13 @@ def _draw_holes(
         radius = layout.lumen_radius * canvas.scale
         colour = colours[channel.ribbon]
         canvas.items.append(
-            Item("circle", canvas.at(hole)[None], radius, stroke=colour, fill="white")
+            Item(
+                kind="circle",
+                points=canvas.at(hole)[None],
+                radius=radius,
+                stroke=colour,
+                fill="white",
+            )
         )
         label = placed.get(channel.number)
         if label is not None:

@@ -412,7 +412,14 @@ def _place_number(
         if _fits(box, i, holes, lumen_radius, placed, entry):
             hole = holes.centers[i]
             return Label(
-                channel.number, channel.ribbon, channel.index, hole, centre, direction, box, strokes
+                number=channel.number,
+                ribbon=channel.ribbon,
+                index=channel.index,
+                hole=hole,
+                center=centre,
+                direction=direction,
+                box=box,
+                strokes=strokes,
             )
     return None
 

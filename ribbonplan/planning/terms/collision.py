@@ -151,15 +151,15 @@ class CollisionTerm:
         positions = np.concatenate([poses[:, :3, 3] for poses in iterate.poses])
         vertices = self.world.pieces(iterate).pieces.vertices
         mirrored = Contacts(
-            found.other_ribbon,
-            found.other_piece,
-            found.ribbon,
-            found.piece,
-            found.distance,
-            -found.normal,
-            found.other_point,
-            found.point,
-            found.need,
+            ribbon=found.other_ribbon,
+            piece=found.other_piece,
+            other_ribbon=found.ribbon,
+            other_piece=found.piece,
+            distance=found.distance,
+            normal=-found.normal,
+            point=found.other_point,
+            other_point=found.point,
+            need=found.need,
         )
         every = np.arange(len(found.need))
         pair = np.flatnonzero(found.other_ribbon >= 0)

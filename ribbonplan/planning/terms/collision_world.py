@@ -98,15 +98,15 @@ class Contacts:
     ) -> Contacts:
         """Contacts from a distance batch (M,) and index arrays (M,)."""
         return Contacts(
-            ribbon,
-            piece,
-            other_ribbon,
-            other_piece,
-            batch.distance,
-            batch.normal,
-            batch.point_on_piece,
-            batch.point_on_other,
-            need,
+            ribbon=ribbon,
+            piece=piece,
+            other_ribbon=other_ribbon,
+            other_piece=other_piece,
+            distance=batch.distance,
+            normal=batch.normal,
+            point=batch.point_on_piece,
+            other_point=batch.point_on_other,
+            need=need,
         )
 
     @staticmethod
