@@ -73,8 +73,10 @@ def optimized(
 ) -> tuple[SQPResult, Plan, VerificationReport]:
     """The optimizer's result from ``rrt``'s ribbons (straight lines if ``None``), its plan
     (unmarked) and the verifier's report on it."""
-    result = optimize(problem, rrt, settings)
-    plan = result.to_plan(problem)
+    result = optimize(problem, None if rrt is None else rrt.ribbons, settings)
+    plan = result.to_plan(
+        problem, earlier_stages={} if rrt is None else {"rrt": rrt.stage_summary()}
+    )
     return result, plan, verify_plan(problem, plan)
 
 

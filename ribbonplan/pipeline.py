@@ -133,10 +133,12 @@ def run(
     if stage == "rrt":
         return PipelineResult(mark_failed(problem, rrt_result.to_plan(problem)), rrt_result, None)
     announce("sqp")
-    optimized = optimize(problem, rrt_result, sqp or SQPSettings())
+    initial = None if rrt_result is None else rrt_result.ribbons
+    optimized = optimize(problem, initial, sqp or SQPSettings())
     for message in optimized.messages:
         log.warning("%s", message)
-    plan = optimized.to_plan(problem)
+    earlier = {} if rrt_result is None else {"rrt": rrt_result.stage_summary()}
+    plan = optimized.to_plan(problem, earlier_stages=earlier)
     if optimized.valid is not True:  # else the optimizer verified these very ribbons
         plan = mark_failed(problem, plan)
     return PipelineResult(plan, rrt_result, optimized)

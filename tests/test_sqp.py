@@ -379,7 +379,7 @@ def test_clarabel_updates_a_box_in_place_as_a_new_solve_would():
 
 def test_osqp_is_still_the_solver_of_earlier_plans():
     problem, rrt = _rrt("no-obstacle")
-    result = optimize(problem, rrt, SQPSettings(qp_solver="osqp"))
+    result = optimize(problem, rrt.ribbons, SQPSettings(qp_solver="osqp"))
     assert result.status == OPTIMIZED and 0 < result.qp_time < result.time
     _assert_valid(problem, result)
 
@@ -410,7 +410,7 @@ def _assert_valid(problem, result) -> None:
 
 def test_no_obstacle_optimizes_to_a_straight_ribbon():
     problem, rrt = _rrt("no-obstacle")
-    result = optimize(problem, rrt)
+    result = optimize(problem, rrt.ribbons)
     assert result.status == OPTIMIZED and not result.fell_back
     _assert_valid(problem, result)
     (ribbon_,) = result.ribbons
@@ -420,7 +420,7 @@ def test_no_obstacle_optimizes_to_a_straight_ribbon():
 
 def test_two_walls_from_rrt_bends_less_without_torsion():
     problem, rrt = _rrt("two-walls")
-    result = optimize(problem, rrt)
+    result = optimize(problem, rrt.ribbons)
     _assert_valid(problem, result)
     (ribbon_,) = result.ribbons
     assert ribbon_.totals().total_curvature < float(np.abs(rrt.ribbons[0].steps[:, 1]).sum())
@@ -438,7 +438,7 @@ def test_two_walls_from_a_straight_line_falls_back_flagged():
 
 def test_multi_ribbon_simultaneous_straightens_every_ribbon():
     problem, rrt = _rrt("multi-ribbon")
-    result = optimize(problem, rrt, SQPSettings(mode="simultaneous"))
+    result = optimize(problem, rrt.ribbons, SQPSettings(mode="simultaneous"))
     _assert_valid(problem, result)
     for ribbon_ in result.ribbons:
         assert straight(ribbon_)
@@ -446,7 +446,7 @@ def test_multi_ribbon_simultaneous_straightens_every_ribbon():
 
 def test_multi_ribbon_sequential_is_valid_and_never_worse():
     problem, rrt = _rrt("multi-ribbon")
-    result = optimize(problem, rrt, SQPSettings(mode="sequential", order="farthest"))
+    result = optimize(problem, rrt.ribbons, SQPSettings(mode="sequential", order="farthest"))
     _assert_valid(problem, result)
     for ribbon_ in result.ribbons:
         sqp = ribbon_.extra["sqp"]
@@ -461,7 +461,7 @@ def test_multi_ribbon_sequential_is_valid_and_never_worse():
 def test_a_broken_run_returns_the_input_ribbons_flagged(settings, caplog):
     problem, rrt = _rrt("no-obstacle")
     with caplog.at_level(logging.WARNING, logger="ribbonplan.planning.sqp"):
-        result = optimize(problem, rrt, settings)
+        result = optimize(problem, rrt.ribbons, settings)
     assert result.fell_back and result.status == FALLBACK_INPUT
     assert result.messages and "fallback" in caplog.text
     np.testing.assert_array_equal(result.ribbons[0].steps, rrt.ribbons[0].steps)
@@ -473,10 +473,11 @@ def test_a_broken_run_returns_the_input_ribbons_flagged(settings, caplog):
 def test_plan_carries_both_stages_and_is_reproducible(caplog):
     problem, rrt = _rrt("no-obstacle")
     with caplog.at_level(logging.DEBUG, logger="ribbonplan.planning.sqp.run"):
-        first = optimize(problem, rrt)
+        first = optimize(problem, rrt.ribbons)
     assert "model chg" in caplog.text  # the per-term table
-    second = optimize(problem, rrt)
-    plans = [json.dumps(plan_to_dict(r.to_plan(problem))) for r in (first, second)]
+    second = optimize(problem, rrt.ribbons)
+    earlier = {"rrt": rrt.stage_summary()}
+    plans = [json.dumps(plan_to_dict(r.to_plan(problem, 1.0, earlier))) for r in (first, second)]
     assert plans[0] == plans[1]
     data = json.loads(plans[0])
     assert "time" not in plans[0]

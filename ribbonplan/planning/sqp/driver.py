@@ -32,8 +32,13 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ribbonplan.planning.rrt import RRTResult, planning_order
-from ribbonplan.planning.sqp.inputs import finished_ribbon, input_ribbons, starting_form
+from ribbonplan.planning.rrt import planning_order
+from ribbonplan.planning.sqp.inputs import (
+    InputRibbon,
+    finished_ribbon,
+    input_ribbons,
+    starting_form,
+)
 from ribbonplan.planning.sqp.model import CostAndConstraints
 from ribbonplan.planning.sqp.results import IterationRecord, SQPResult
 from ribbonplan.planning.sqp.run import Run, run_penalty_loop, snap_small_angles
@@ -163,18 +168,19 @@ class _Driver:
 
 def optimize(
     problem: Problem,
-    initial: RRTResult | Sequence[np.ndarray | None] | None = None,
+    initial: Sequence[InputRibbon] | None = None,
     settings: SQPSettings | None = None,
 ) -> SQPResult:
     """Optimize the ribbons of ``problem`` (paper Sec. V-B).
 
     Args:
         problem: the problem.
-        initial: an :class:`~ribbonplan.planning.rrt.RRTResult` (its solved ribbons are
-            optimized, the failed ones stay failed), or one (T, 3) array of steps
-            ``(s, k, w)`` (mm, rad, rad) per scenario ribbon (``None``: absent), integrated
-            from the start poses; ``None`` starts every ribbon from a straight line to the
-            entry region (:func:`~ribbonplan.planning.sqp.discretize.straight_line`).
+        initial: one entry per scenario ribbon: a :class:`~ribbonplan.plans.RibbonPlan`
+            (e.g. the RRT's ``ribbons``: the solved ones are optimized, the failed ones stay
+            failed with their reason, and each keeps its ``extra``), or a (T, 3) array of
+            steps ``(s, k, w)`` (mm, rad, rad) integrated from the start pose, or ``None``
+            (absent); ``None`` starts every ribbon from a straight line to the entry region
+            (:func:`~ribbonplan.planning.sqp.discretize.straight_line`).
         settings: the settings; ``SQPSettings()`` if None.
 
     Returns:
@@ -196,8 +202,15 @@ def optimize(
     driver = _Driver(problem, settings, world, inputs, started)
     present = [r for r, ribbon in enumerate(inputs) if ribbon.status == SOLVED]
     run = _simultaneous if settings.mode == "simultaneous" else _sequential
-    rrt = initial if isinstance(initial, RRTResult) else None
-    return _result(driver, rrt, run(driver, present), started)
+    carried = [_carried(given) for given in initial or [None] * len(inputs)]
+    return _result(driver, carried, run(driver, present), started)
+
+
+def _carried(given: InputRibbon) -> dict:
+    """What an input ribbon plan's ``extra`` holds from the stages before this one."""
+    if not isinstance(given, RibbonPlan):
+        return {}
+    return {stage: dict(value) for stage, value in given.extra.items() if stage != "sqp"}
 
 
 _Outcome = tuple[list[RibbonPlan], dict[int, str], bool | None]
@@ -223,11 +236,11 @@ def _sequential(driver: _Driver, present: list[int]) -> _Outcome:
     return current, statuses, valid
 
 
-def _result(driver: _Driver, rrt: RRTResult | None, outcome: _Outcome, started: float) -> SQPResult:
+def _result(driver: _Driver, carried: list[dict], outcome: _Outcome, started: float) -> SQPResult:
     problem, inputs = driver.problem, driver.inputs
     final, statuses, valid = outcome
     ribbons = tuple(
-        _reported(driver, r, ribbon, rrt, statuses.get(r)) for r, ribbon in enumerate(final)
+        _reported(driver, r, ribbon, carried[r], statuses.get(r)) for r, ribbon in enumerate(final)
     )
     status = _overall(statuses)
     if status == NOT_RUN:
@@ -251,19 +264,17 @@ def _result(driver: _Driver, rrt: RRTResult | None, outcome: _Outcome, started: 
         history=tuple(driver.history),
         messages=tuple(driver.messages),
         mode=driver.settings.mode,
-        rrt=rrt,
     )
 
 
 def _reported(
-    driver: _Driver, r: int, ribbon: RibbonPlan, rrt: RRTResult | None, status: str | None
+    driver: _Driver, r: int, ribbon: RibbonPlan, carried: dict, status: str | None
 ) -> RibbonPlan:
-    """Ribbon ``r`` of the result with its statistics (see :attr:`SQPResult.ribbons`);
-    ``status`` is how its optimization ended (``None``: not optimized)."""
+    """Ribbon ``r`` of the result with the earlier stages' statistics ``carried`` and its
+    own (see :attr:`SQPResult.ribbons`); ``status`` is how its optimization ended (``None``:
+    not optimized)."""
     spec = driver.problem.ribbons[r]
-    extra: dict = {}
-    if rrt is not None:
-        extra["rrt"] = dict(rrt.ribbon(spec.name).extra["rrt"])
+    extra: dict = dict(carried)
     if ribbon.status != SOLVED:
         return failed_ribbon(spec, ribbon.reason, extra)
     totals = ribbon.totals()

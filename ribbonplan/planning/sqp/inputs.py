@@ -1,11 +1,11 @@
 """The ribbons the stage-2 optimizer starts from, and the exact form it hands back.
 
 A ribbon in exact form is a :class:`~ribbonplan.plans.RibbonPlan` whose poses are integrated
-from its start pose with its steps. The input ribbons come from the RRT, from hand-built
-steps or from straight lines (:func:`input_ribbons`); an active ribbon starts re-discretised
-into equal steps within the bounds (:func:`starting_form`), and an iterate's steps become a
-ribbon again clipped and landed on the entry plane (:func:`finished_ribbon`). Lengths are
-millimetres, angles radians.
+from its start pose with its steps. The input ribbons come from ribbon plans (the RRT's),
+from hand-built steps or from straight lines (:func:`input_ribbons`); an active ribbon starts
+re-discretised into equal steps within the bounds (:func:`starting_form`), and an iterate's
+steps become a ribbon again clipped and landed on the entry plane (:func:`finished_ribbon`).
+Lengths are millimetres, angles radians.
 """
 
 from __future__ import annotations
@@ -14,41 +14,47 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from ribbonplan.geometry.ribbon import RibbonSpec
 from ribbonplan.kinematics import integrate
-from ribbonplan.planning.rrt import RRTResult
 from ribbonplan.planning.sqp.discretize import clip_and_land, resample, step_count, straight_line
 from ribbonplan.planning.sqp.settings import SQPSettings
 from ribbonplan.plans import RibbonPlan, failed_ribbon, solved_ribbon
 from ribbonplan.problem import Problem
 from ribbonplan.status import SOLVED
 
-__all__ = ["finished_ribbon", "input_ribbons", "starting_form"]
+__all__ = ["InputRibbon", "finished_ribbon", "input_ribbons", "starting_form"]
 
 
-def input_ribbons(
-    problem: Problem, initial: RRTResult | Sequence[np.ndarray | None] | None
-) -> list[RibbonPlan]:
+#: What the optimizer may start a ribbon from: a ribbon plan (its steps when solved, its
+#: reason when not), (T, 3) steps ``(s, k, w)`` (mm, rad, rad), or ``None`` (absent).
+InputRibbon = RibbonPlan | np.ndarray | None
+
+
+def input_ribbons(problem: Problem, initial: Sequence[InputRibbon] | None) -> list[RibbonPlan]:
     """One exact ribbon per scenario ribbon from ``initial`` (see
-    :func:`~ribbonplan.planning.sqp.optimize`): solved, or failed with the reason it is
-    absent."""
+    :func:`~ribbonplan.planning.sqp.optimize`; ``None``: straight lines to the entry region):
+    solved, or failed with the reason it is absent.
+
+    Raises:
+        ValueError: ``initial`` does not hold one entry per scenario ribbon.
+    """
     specs = problem.ribbons
     if initial is None:
-        steps_list = [straight_line(s.start, problem.entry, problem.limits.max_step) for s in specs]
-        reasons: list[str | None] = [None] * len(specs)
-    elif isinstance(initial, RRTResult):
-        reasons = [r.reason for r in initial.ribbons]  # "<rrt status>: <why>" unless solved
-        steps_list = [r.steps if r.status == SOLVED else None for r in initial.ribbons]
-    else:
-        if len(initial) != len(specs):
-            raise ValueError(f"initial has {len(initial)} ribbons, the problem {len(specs)}")
-        steps_list = list(initial)
-        reasons = [None] * len(specs)
-    return [
-        failed_ribbon(spec, reason or "no input ribbon")
-        if steps is None or len(steps) == 0
-        else solved_ribbon(spec, integrate(spec.start, np.asarray(steps, float)), steps)
-        for spec, steps, reason in zip(specs, steps_list, reasons, strict=True)
-    ]
+        initial = [straight_line(s.start, problem.entry, problem.limits.max_step) for s in specs]
+    if len(initial) != len(specs):
+        raise ValueError(f"initial has {len(initial)} ribbons, the problem {len(specs)}")
+    return [_input_ribbon(spec, given) for spec, given in zip(specs, initial, strict=True)]
+
+
+def _input_ribbon(spec: RibbonSpec, given: InputRibbon) -> RibbonPlan:
+    reason = "no input ribbon"
+    if isinstance(given, RibbonPlan):
+        reason = given.reason or reason  # "<rrt status>: <why>" for the RRT's unsolved ones
+        given = given.steps if given.status == SOLVED else None
+    if given is None or len(given) == 0:
+        return failed_ribbon(spec, reason)
+    steps = np.asarray(given, float)
+    return solved_ribbon(spec, integrate(spec.start, steps), steps)
 
 
 def starting_form(

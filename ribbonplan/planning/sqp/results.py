@@ -7,7 +7,6 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from ribbonplan.planning.rrt import RRTResult
 from ribbonplan.plans import Plan, RibbonPlan
 from ribbonplan.problem import Problem
 from ribbonplan.status import OPTIMIZED
@@ -57,8 +56,9 @@ class SQPResult:
     Attributes:
         ribbons: one plan ribbon per scenario ribbon, in the scenario's order: the returned
             ribbon (``"solved"``) or, without an input ribbon (the RRT failed), a
-            ``"failed"`` one with the reason. Each one's ``extra`` holds ``"rrt"`` (the
-            RRT's statistics, if it started from an RRT result) and, when solved, ``"sqp"``:
+            ``"failed"`` one with the reason. Each one's ``extra`` holds what its input ribbon
+            plan's held (``"rrt"``, the RRT's statistics, when it started from the RRT's
+            ribbons) and, when solved, ``"sqp"``:
             ``optimized`` (False when the input ribbon was returned), ``objective_before``
             and ``objective`` (rad^2, of the input and the returned ribbon),
             ``total_curvature``, ``total_torsion`` (rad) and ``steps``.
@@ -76,7 +76,6 @@ class SQPResult:
         history: every trust-region step.
         messages: warnings (fallbacks, limits hit).
         mode: the mode used.
-        rrt: the RRT result it started from, if any.
     """
 
     ribbons: tuple[RibbonPlan, ...]
@@ -92,23 +91,24 @@ class SQPResult:
     history: tuple[IterationRecord, ...]
     messages: tuple[str, ...]
     mode: str
-    rrt: RRTResult | None = None
 
     @property
     def fell_back(self) -> bool:
         """Whether some ribbon is not the optimizer's final iterate."""
         return self.status != OPTIMIZED
 
-    def to_plan(self, problem: Problem, delta: float = 1.0) -> Plan:
-        """The plan (``ribbonplan/plan-1``) of these ribbons, with both stages' figures.
+    def to_plan(
+        self, problem: Problem, delta: float = 1.0, earlier_stages: dict | None = None
+    ) -> Plan:
+        """The plan (``ribbonplan/plan-1``) of these ribbons, with the stages' figures.
 
         The ribbons carry their statistics (see ``ribbons``); the plan's
-        ``extra["stages"]`` holds the stages' summaries. Wall-clock times are left out so
-        that a plan is reproducible byte for byte; they are in the result objects.
+        ``extra["stages"]`` holds ``earlier_stages`` (e.g. ``{"rrt": ...}``, the RRT's
+        :meth:`~ribbonplan.planning.rrt.RRTResult.stage_summary`) then the optimizer's.
+        Wall-clock times are left out so that a plan is reproducible byte for byte; they are
+        in the result objects.
         """
-        stages: dict = {}
-        if self.rrt is not None:
-            stages["rrt"] = self.rrt.stage_summary()
+        stages: dict = dict(earlier_stages or {})
         stages["sqp"] = {
             "mode": self.mode,
             "status": self.status,
