@@ -5,12 +5,16 @@ implant-fig8), mutated as data and sometimes as bytes (:func:`ribbonplan.testing
 :func:`~ribbonplan.testing.mutate_bytes`). A mutated scenario goes through ``inspect``,
 ``plan --stage rrt`` (300 iterations per ribbon), ``verify`` and ``coverage`` (with its
 scenario's hand-built plan); a mutated plan through ``verify`` and ``coverage``, and every
-``--heavy-every``-th one also through ``view``, ``export`` and ``dose``. Every run is made
-in-process (``ribbonplan.cli.main``) with a time bound; it is counted as
+``--heavy-every``-th one also through ``view``, ``export`` and ``dose``. Every fourth input is
+one of the clinic's (:mod:`benchmarks.fuzz_clinic`): a mutated dwell file through ``dicom``
+and ``view --dwells``, hostile option values for ``dose``, ``dicom``, ``export`` and ``plan``, a
+mutated along-away CSV through ``tg43``, or a mutated scenario through ``baseline``. Every run
+is made in-process (``ribbonplan.cli.main``) with a time bound; it is counted as
 
-* ``ok``: exit 0 (or 3/4/5, a result: a plan that breaks a rule, a partial plan or thin
-  walls);
-* ``clean``: exit 1 with exactly one line on stderr, and nothing written at the output path;
+* ``ok``: exit 0 (or 3/4/5/6, a result: a plan that breaks a rule, a partial plan, thin walls
+  or organ limits that cost coverage);
+* ``clean``: exit 1 with exactly one line on stderr (or argparse's usage error, exit 2), and
+  nothing written at the output path;
 * ``crash``: any other exception, an exit 1 with other than one line, or an output written by
   a run that failed;
 * ``hang``: the run passed ``--timeout`` seconds.
@@ -45,14 +49,17 @@ from pathlib import Path
 import yaml
 
 from ribbonplan.cli import main as cli_main
+from ribbonplan.cli.common import EXIT_USAGE
 from ribbonplan.io.builtin import builtin_scenarios
 from ribbonplan.io.plan import write_plan
 from ribbonplan.io.scenario import load_scenario, resolve_scenario_path
 from ribbonplan.testing import implant_fig8_plan, mutated_file_bytes, plan_of, steps_to_entry
 
+from .fuzz_clinic import clinic_runs, write_clinic_inputs
+
 PLANNED = ("no-obstacle", "multi-ribbon", "implant-fig8")
 #: Exit codes that are results, not errors.
-RESULTS = {0, 3, 4, 5}
+RESULTS = {0, 3, 4, 5, 6}
 
 
 class Hang(Exception):
@@ -64,9 +71,15 @@ def _alarm(_signal, _frame) -> None:
 
 
 def _setup(folder: str) -> None:
-    """Worker start: warnings silenced, the hand-built plans written into ``folder``."""
+    """Worker start: warnings silenced, the hand-built plans (and the clinic's inputs) written
+    into ``folder``."""
     logging.basicConfig(stream=io.StringIO(), level=logging.ERROR)
     signal.signal(signal.SIGALRM, _alarm)
+    _plans(folder)
+    write_clinic_inputs(folder)
+
+
+def _plans(folder: str) -> None:
     for name in PLANNED:
         path = Path(folder) / f"{name}.plan.json"
         if not path.exists():
@@ -87,6 +100,11 @@ def run_one(argv: list[str], out: Path | None, timeout: float) -> tuple[str, str
             code = cli_main(argv)
     except Hang:
         return "hang", " ".join(argv)
+    except SystemExit as error:  # argparse's usage error: exit 2, the usage and one error line
+        last = err.getvalue().strip().splitlines()[-1:] or [""]
+        if error.code == EXIT_USAGE and "error:" in last[0] and not (out and out.exists()):
+            return "clean", ""
+        return "crash", f"{' '.join(argv)}: SystemExit {error.code}"
     except BaseException as error:  # every other exception is a crash
         last = traceback.format_exception_only(type(error), error)[-1].strip()
         return "crash", f"{' '.join(argv)}: {last}"
@@ -109,7 +127,12 @@ def fuzz_one(task: tuple[int, int, str, int, float]) -> list[tuple[str, str, str
     try:
         if index % 2 == 0:
             return _scenario_runs(rng, work, folder, timeout)
-        return _plan_runs(rng, work, folder, timeout, heavy=index % (2 * heavy_every) == 1)
+        if index % 4 == 3:
+            return [
+                (cmd, *run_one(argv, out, timeout))
+                for cmd, argv, out in clinic_runs(rng, work, folder)
+            ]
+        return _plan_runs(rng, work, folder, timeout, heavy=index % (4 * heavy_every) == 1)
     except Exception as error:  # the harness's own failure: counted, never fatal
         return [("harness", "harness", f"input {index}: {type(error).__name__}: {error}")]
     finally:
