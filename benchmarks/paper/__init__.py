@@ -38,5 +38,7 @@ run the experiments (:mod:`.runs` names them; with :mod:`benchmarks.stages`, the
 stage by stage, and :mod:`benchmarks.records`, the accessors of their per-ribbon results);
 :mod:`.rawfiles` writes and reads the raw files; :mod:`.aggregate` makes numbers of them;
 :mod:`.figures` draws; :mod:`.report`, the ``prose_*`` modules and :mod:`.text` write
-``results.md``; :mod:`.constants` holds the paper's numbers and the fixed choices.
+``results.md``, computing its numbers and tables and filling them into the words of
+``templates/<section>.md`` (markdown, one template per paragraph or phrase, read from the
+checkout); :mod:`.constants` holds the paper's numbers and the fixed choices.
 """

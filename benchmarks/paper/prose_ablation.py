@@ -1,25 +1,13 @@
 """The ablation's part of the protocol section: what keeps the Garg baseline (plain
-Algorithm 1) from the entry where nothing is crowded; every number from ``ablation.json``.
-Curvature totals are rad."""
+Algorithm 1) from the entry where nothing is crowded; every number from ``ablation.json``,
+the words in ``templates/protocol.md``. Curvature totals are rad."""
 
 from __future__ import annotations
 
 from typing import Any
 
 from .aggregate import median
-from .text import run_note, seed_text, spread, table
-
-ABLATION_INTRO = (
-    "*Ablation of the Garg baseline.* Why does plain Algorithm 1 reach so few dwell segments "
-    "even at {channels} channel per group, where nothing is crowded? The Garg baseline "
-    "({order} first, {seeds}) as in the protocol, with the scenario's total curvature bound "
-    "lifted to {lifted:g} rad (never binding), and with ten times the iterations. A channel "
-    "counts as reached where the dense verifier passes it against the limits it was planned "
-    "with; *within the bound* counts the reached channels whose total curvature stays within "
-    "the original scenario's bound; a channel's *net turn* is the angle between its first and"
-    " last tangent, a lower bound on the total curvature of any path with those end "
-    "tangents."
-)
+from .text import fill, run_note, seed_text, spread, table
 
 
 def by_scenario_variant(raw: dict[str, Any]) -> dict[tuple[str, str], list[dict[str, Any]]]:
@@ -87,18 +75,30 @@ def ablation_findings(raw: dict[str, Any]) -> str:
         free = grouped[name, lifted]
         totals, bound = spent(free), free[0]["bound"]
         reached = {v: median([r["reached"] for r in grouped[name, v]]) for v in (as_run, longer)}
-        spend = (
-            f"its reached channels then spend a median of {median(totals):.2f} rad of "
-            f"curvature, {median(totals) / bound:.1f}x the bound of {bound:.2f} rad, and "
-            f"{sum(r['within_bound'] for r in free)} of {len(totals)} stay within it"
+        spent_text = (
+            fill(
+                "protocol",
+                "ablation-spent",
+                curvature=f"{median(totals):.2f}",
+                ratio=f"{median(totals) / bound:.1f}",
+                bound=f"{bound:.2f}",
+                within=sum(r["within_bound"] for r in free),
+                reached=len(totals),
+            )
             if totals
-            else "it still reaches none"
+            else fill("protocol", "ablation-spent-none")
         )
         sentences.append(
-            f"On `{name}` lifting the bound takes the Garg baseline from "
-            f"{reached[as_run]:g} to {median([r['reached'] for r in free]):g} of "
-            f"{free[0]['segments']} dwell segments (medians over the seeds); {spend}; ten times "
-            f"the iterations reach {reached[longer]:g}."
+            fill(
+                "protocol",
+                "ablation-finding",
+                scenario=name,
+                as_run=f"{reached[as_run]:g}",
+                lifted=f"{median([r['reached'] for r in free]):g}",
+                segments=free[0]["segments"],
+                spent=spent_text,
+                longer=f"{reached[longer]:g}",
+            )
         )
     return " ".join(sentences)
 
@@ -106,11 +106,13 @@ def ablation_findings(raw: dict[str, Any]) -> str:
 def ablation_block(raw: dict[str, Any]) -> list[str]:
     """The ablation's paragraphs and table."""
     settings = raw["settings"]
-    intro = ABLATION_INTRO.format(
+    intro = fill(
+        "protocol",
+        "ablation-intro",
         channels=settings["channels"],
         order=settings["order"],
         seeds=seed_text(settings["seeds"]),
-        lifted=settings["lifted_total_curvature"],
+        lifted=f"{settings['lifted_total_curvature']:g}",
     )
     note = run_note(raw, seed_text(settings["seeds"]))
     return [intro, note, ablation_table(raw), ablation_findings(raw)]

@@ -1,23 +1,12 @@
 """The report's section on the ``design`` experiment: ribbons, single channels and hand-placed
-groups, judged by the dose."""
+groups, judged by the dose (its words in ``templates/design.md``)."""
 
 from __future__ import annotations
 
 from typing import Any
 
-from .text import percent, run_note, table
+from .text import fill, percent, run_note, table
 
-INTRO = (
-    "`ribbonplan design` places the dwell groups from the dose (candidates under the implant "
-    "surface beside each tumour, chosen one at a time by the dwell-time LP, then routed by "
-    "RRT + SQP and dosed), on design-fig8, design-oar and a design version of "
-    "implant-crowded (its implant and tumours, 10 mm dwell segments). *ribbons*: the design "
-    "block's 1 to 6 channels per group, at most 8 groups; *single channels*: one channel per "
-    "group, at most 36 (as many as fit); *hand-placed*: the six groups of six channels of "
-    "implant-fig8, implant-oar and implant-crowded, planned by the pipeline. Every dose is "
-    "`ribbonplan dose`'s (7 Gy, vs2000 at 40700 U, hard D2cc limits), every plan verified; "
-    "*s*: the whole design (or plan and dose) on one core."
-)
 HEADER = (
     "scenario",
     "method",
@@ -81,16 +70,24 @@ def findings(cases: list[dict[str, Any]]) -> str:
         if not ribbons or not single or not hand or any("error" in c for c in (ribbons, single)):
             continue
         lines.append(
-            f"- **{design_name}.** Designed ribbons: V100 {percent(ribbons['statistics']['V100'])}"
-            f" with {ribbons['normal_tissue']['V100_cc']:.0f} cm³ of normal tissue at the "
-            f"prescription, {ribbons['loading']['channels']} channels printed in "
-            f"{ribbons['ribbons']} groups; single channels: "
-            f"{percent(single['statistics']['V100'])}, "
-            f"{single['normal_tissue']['V100_cc']:.0f} cm³, {single['loading']['channels']} "
-            f"channels in {single['ribbons']} groups; hand-placed ({hand_name}): "
-            f"{percent(hand['statistics']['V100'])}, {hand['normal_tissue']['V100_cc']:.0f} "
-            f"cm³, {hand['loading']['channels']} channels printed, "
-            f"{hand['loading']['channels_loaded']} loaded."
+            fill(
+                "design",
+                "scenario",
+                design=design_name,
+                ribbons_v100=percent(ribbons["statistics"]["V100"]),
+                ribbons_normal=f"{ribbons['normal_tissue']['V100_cc']:.0f}",
+                ribbons_channels=ribbons["loading"]["channels"],
+                ribbons_groups=ribbons["ribbons"],
+                single_v100=percent(single["statistics"]["V100"]),
+                single_normal=f"{single['normal_tissue']['V100_cc']:.0f}",
+                single_channels=single["loading"]["channels"],
+                single_groups=single["ribbons"],
+                hand=hand_name,
+                hand_v100=percent(hand["statistics"]["V100"]),
+                hand_normal=f"{hand['normal_tissue']['V100_cc']:.0f}",
+                hand_channels=hand["loading"]["channels"],
+                hand_loaded=hand["loading"]["channels_loaded"],
+            )
         )
     lines.append(verdict(by))
     return "\n".join(line for line in lines if line)
@@ -114,20 +111,16 @@ def verdict(by: dict[tuple[str, str], dict[str, Any]]) -> str:
     saved = [1 - r["normal_tissue"]["V100_cc"] / h["normal_tissue"]["V100_cc"] for r, _, h in pairs]
     groups = [(r["ribbons"], s["ribbons"]) for r, s, _ in pairs]
     speed = [s["seconds"] / r["seconds"] for r, s, _ in pairs]
-    fewer = ", ".join(f"{a} against {b}" for a, b in groups)
-    return (
-        f"- **Where ribbons help.** Placing the groups from the dose matters more than their "
-        f"width: every design cuts the normal tissue at the prescription by "
-        f"{100 * min(saved):.0f}-{100 * max(saved):.0f} % against the hand-placed groups, at "
-        f"an equal or higher V100, printing {min(r['loading']['channels'] for r, _, _ in pairs)}"
-        f"-{max(r['loading']['channels'] for r, _, _ in pairs)} channels instead of 36. Between "
-        f"the designs, ribbons and single channels reach the same V100 (within "
-        f"{100 * v100:.1f} points); the single channels leave {min(normal):.1f}-"
-        f"{max(normal):.1f} cm³ less normal tissue at the prescription, their lines a little "
-        f"farther apart. The ribbons need fewer groups ({fewer} routes through the implant "
-        f"and entries on its face) and design "
-        f"{min(speed):.1f}-{max(speed):.1f}x faster. In these scenarios the dose does not ask "
-        f"for wide ribbons: the LP loads one or two lines beside each tumour."
+    channels = [r["loading"]["channels"] for r, _, _ in pairs]
+    return fill(
+        "design",
+        "verdict",
+        saved=f"{100 * min(saved):.0f}-{100 * max(saved):.0f}",
+        channels=f"{min(channels)}-{max(channels)}",
+        v100_gap=f"{100 * v100:.1f}",
+        normal_gap=f"{min(normal):.1f}-{max(normal):.1f}",
+        groups=", ".join(fill("design", "groups", ribbons=a, single=b) for a, b in groups),
+        speed=f"{min(speed):.1f}-{max(speed):.1f}",
     )
 
 
@@ -136,12 +129,10 @@ def section_design(results: dict[str, dict[str, Any]], out: Any) -> str | None:
     raw = results.get("design")
     if raw is None:
         return None
-    return "\n\n".join(
-        [
-            "## Designing the implant from the dose (`ribbonplan design`)",
-            INTRO,
-            table(HEADER, [row(c) for c in raw["cases"]]),
-            findings(raw["cases"]),
-            run_note(raw, f"seed {raw['settings']['seed']}"),
-        ]
+    return fill(
+        "design",
+        "section",
+        table=table(HEADER, [row(c) for c in raw["cases"]]),
+        findings=findings(raw["cases"]),
+        note=run_note(raw, f"seed {raw['settings']['seed']}"),
     )

@@ -1,4 +1,5 @@
-"""The report's section on Figs. 5, 6, 7: RRT versus optimized ribbons, from the raw results."""
+"""The report's section on Figs. 5, 6, 7: RRT versus optimized ribbons, from the raw results
+(its words in ``templates/figures.md``)."""
 
 from __future__ import annotations
 
@@ -20,16 +21,8 @@ from .aggregate import (
     sequential_gap,
 )
 from .constants import ZERO
-from .text import figure_link, range_text, run_note, seconds, seed_text, table, yes
+from .text import figure_link, fill, range_text, run_note, seconds, seed_text, table, yes
 
-FIGURES_INTRO = (
-    "Each seed runs the RRT (default settings, time limit {limit:g} s per ribbon) and then the "
-    "optimizer from its ribbons. *Objective* is the paper's (8), "
-    "`sum(alpha_kappa k^2 + alpha_tau w^2)` over the steps (rad²; k, w the turn and twist "
-    "angle of a step); *curvature* and *torsion* are the totals `sum |k|`, `sum |w|` summed "
-    "over the ribbons (rad). *Verified*: the plan passes the dense verifier. The pictures show "
-    "one seed, named in each caption."
-)
 PIPELINE_HEADER = (
     "seed",
     "RRT solved + verified",
@@ -47,10 +40,7 @@ def section_figures(results: dict[str, dict[str, Any]], out: Path) -> str | None
     raws = [results[name] for name in ("fig5", "fig6", "fig7") if name in results]
     if not raws:
         return None
-    parts = [
-        "## Figs. 5, 6, 7: RRT versus optimized ribbons",
-        FIGURES_INTRO.format(limit=raws[0]["settings"]["time_limit"]),
-    ]
+    parts = [fill("figures", "section", limit=f"{raws[0]['settings']['time_limit']:g}")]
     for name, write in (("fig5", fig5), ("fig6", fig6), ("fig7", fig7)):
         if name in results:
             parts += write(results[name], out)
@@ -88,22 +78,23 @@ def pipeline_table(raw: dict[str, Any]) -> list[str]:
 def fig5(raw: dict[str, Any], out: Path) -> list[str]:
     """Fig. 5, no-obstacle: the optimized ribbon should be straight."""
     runs = runs_of(raw["runs"])
-    parts = [f"### Fig. 5: no obstacle (`{raw['scenario']}`)", *pipeline_table(raw)]
+    parts = [fill("figures", "fig5-heading", scenario=raw["scenario"]), *pipeline_table(raw)]
     path = figures.fig5(raw, out / "figures")
     if path is not None:
-        parts.append(figure_link(out, path, "Fig. 5: RRT and optimized ribbon"))
+        parts.append(figure_link(out, path, "figures", "fig5-figure"))
     straight = [r for r in runs if r.opt_ok() and r.opt().totals.is_zero()]
     objectives = [r.rrt_totals.objective for r in runs if r.rrt_ok]
-    parts.append(
-        f"**Against the paper.** The paper's optimizer turns the RRT ribbon into a straight one "
-        f"(zero curvature and torsion). Here the optimized ribbon is straight (both totals below "
-        f"{ZERO:g} rad) on {len(straight)} of {len(runs)} seeds, and optimized and verified on "
-        f"{sum(r.opt_ok() for r in runs)} of {len(runs)}; the RRT ribbons' objectives range "
-        f"{range_text(objectives)} rad². "
-        f"The paper gives no numbers for this scenario, and its start pose is not published; "
-        f"ours is in `ribbonplan/scenarios/{raw['scenario']}.yaml`."
+    paper = fill(
+        "figures",
+        "fig5-paper",
+        zero=f"{ZERO:g}",
+        straight=len(straight),
+        seeds=len(runs),
+        optimized=sum(r.opt_ok() for r in runs),
+        objectives=range_text(objectives),
+        scenario=raw["scenario"],
     )
-    return parts
+    return [*parts, paper]
 
 
 def straight_table(raw: dict[str, Any]) -> list[str]:
@@ -125,16 +116,16 @@ def straight_table(raw: dict[str, Any]) -> list[str]:
         seconds(straight["time"]),
         ", ".join(straight["rules"]) or "none",
     ]
-    return [table(header, [row]), run_note(raw, "deterministic (no RRT)")]
+    return [table(header, [row]), run_note(raw, fill("figures", "straight-seeds"))]
 
 
 def fig6(raw: dict[str, Any], out: Path) -> list[str]:
     """Fig. 6, two-walls: RRT, straight initialisation alone, RRT + optimization."""
     runs, straight = runs_of(raw["runs"]), raw["straight"]
-    parts = [f"### Fig. 6: two walls (`{raw['scenario']}`)", *pipeline_table(raw)]
+    parts = [fill("figures", "fig6-heading", scenario=raw["scenario"]), *pipeline_table(raw)]
     parts += straight_table(raw)
     path = figures.fig6(raw, out / "figures")
-    parts.append(figure_link(out, path, "Fig. 6: RRT, straight initialisation, RRT + optimization"))
+    parts.append(figure_link(out, path, "figures", "fig6-figure"))
     parts.append(fig6_discussion(runs, straight))
     return parts
 
@@ -145,21 +136,20 @@ def fig6_discussion(runs: Sequence[Run], straight: dict[str, Any]) -> str:
     untwisted = [r for r in ok if r.opt().totals.torsion < ZERO]
     valid, rules = straight["verified"], straight["rules"]
     found = valid and straight["status"] == OPTIMIZED
-    return (
-        "**Against the paper.** In the paper's Fig. 6b the optimizer started from the "
-        "straight line finds no feasible ribbon. "
-        + ("Here it does find one" if found else "Here too it finds none")
-        + f": it ends with status `{straight['status']}` and the plan "
-        f"{'passes' if valid else 'fails'} the verifier"
-        f"{' (' + ', '.join(rules) + ')' if rules else ''}; the picture shows the ribbon it "
-        f"returns. From the RRT ribbons (Fig. 6c) it gives a verified ribbon on {len(ok)} of "
-        f"{len(runs)} seeds, with zero torsion (below {ZERO:g} rad) on {len(untwisted)} of "
-        f"them and at most {maximum([r.opt().totals.torsion for r in ok]):.4f}"
-        f" rad total torsion (the paper: zero torsion, curvature minimized), optimized "
-        f"objectives "
-        f"{range_text([r.opt().objective for r in ok], 4)} rad² against the RRT's "
-        f"{range_text([r.rrt_totals.objective for r in ok])} rad². The paper gives "
-        f"no numbers here; the walls' sizes and places are ours."
+    return fill(
+        "figures",
+        "fig6-paper",
+        found=fill("figures", "fig6-found" if found else "fig6-not-found"),
+        status=straight["status"],
+        passes="passes" if valid else "fails",
+        rules=f" ({', '.join(rules)})" if rules else "",
+        verified=len(ok),
+        seeds=len(runs),
+        zero=f"{ZERO:g}",
+        untwisted=len(untwisted),
+        torsion=f"{maximum([r.opt().totals.torsion for r in ok]):.4f}",
+        optimized=range_text([r.opt().objective for r in ok], 4),
+        rrt=range_text([r.rrt_totals.objective for r in ok]),
     )
 
 
@@ -178,15 +168,13 @@ def fig7(raw: dict[str, Any], out: Path) -> list[str]:
     """Fig. 7, multi-ribbon: sequential versus simultaneous optimization."""
     runs = runs_of(raw["runs"])
     parts = [
-        f"### Fig. 7: three ribbons, sequential versus simultaneous (`{raw['scenario']}`)",
-        "Both modes start from the same RRT ribbons; sequential optimizes the ribbons one at "
-        "a time in the scenario's order, the others fixed obstacles.",
+        fill("figures", "fig7-heading", scenario=raw["scenario"]),
         table(FIG7_HEADER, [fig7_row(run) for run in runs]),
         run_note(raw, seed_text(raw["settings"]["seeds"])),
     ]
     path = figures.fig7(raw, out / "figures")
     if path is not None:
-        parts.append(figure_link(out, path, "Fig. 7: RRT, sequential, simultaneous"))
+        parts.append(figure_link(out, path, "figures", "fig7-figure"))
     parts.append(fig7_discussion(raw, runs, fig7_worse(runs)))
     return parts
 
@@ -209,31 +197,31 @@ def fig7_discussion(raw: dict[str, Any], runs: Sequence[Run], worse: Sequence[Ru
     ok = [r for r in runs if both_ok(r)]
     modes = ("simultaneous", "sequential")
     zero = {m: sum(r.opt(m).totals.is_zero() for r in ok) for m in modes}
-    gaps = ", ".join(f"seed {r.seed}: {sequential_gap(r):+.4f} rad²" for r in worse) or "none"
-    better = sum(sequential_gap(r) < -ZERO for r in ok)
+    gaps = [
+        fill("figures", "fig7-gap", seed=r.seed, gap=f"{sequential_gap(r):+.4f}") for r in worse
+    ]
     times = {m: median([r.opt(m).time for r in ok]) for m in modes}
-    return (
-        f"**Against the paper.** The paper's sequential optimization ends with needless "
-        f"curvature and torsion (Fig. 7b) where the simultaneous one straightens all three "
-        f"ribbons (Fig. 7c). Here both modes were optimized and verified on {len(ok)} of "
-        f"{len(runs)} seeds; simultaneous straightened all ribbons (zero totals) on "
-        f"{zero['simultaneous']} of them and sequential on {zero['sequential']}. Sequential ended "
-        f"with a higher objective than simultaneous on {len(worse)} of {len(ok)} seeds ({gaps}) "
-        f"and a lower one on {better}; on the rest both reach the same objective. "
-        + fig7_verdict(len(worse), len(ok))
-        + " Our start poses (three parallel ribbons 15 mm apart, "
-        f"`ribbonplan/scenarios/{raw['scenario']}.yaml`) are chosen from the paper's "
-        "description; its poses are not published, and how often the order matters depends on "
-        "how much the RRT ribbons get in each other's way. "
-        f"Median optimizer time: simultaneous "
-        f"{seconds(times['simultaneous'])} s, sequential {seconds(times['sequential'])} s."
+    return fill(
+        "figures",
+        "fig7-paper",
+        ok=len(ok),
+        seeds=len(runs),
+        simultaneous_zero=zero["simultaneous"],
+        sequential_zero=zero["sequential"],
+        worse=len(worse),
+        gaps=", ".join(gaps) or "none",
+        better=sum(sequential_gap(r) < -ZERO for r in ok),
+        verdict=fill("figures", fig7_verdict(len(worse), len(ok))),
+        scenario=raw["scenario"],
+        simultaneous_time=seconds(times["simultaneous"]),
+        sequential_time=seconds(times["sequential"]),
     )
 
 
 def fig7_verdict(worse: int, ok: int) -> str:
-    """Whether the paper's Fig. 7 effect shows, in one sentence."""
+    """The template saying whether the paper's Fig. 7 effect shows."""
     if worse == 0:
-        return "So the paper's effect does not show on these seeds."
+        return "fig7-effect-none"
     if worse == ok:
-        return "So the paper's effect shows on every seed."
-    return "So the paper's effect shows only on the seeds listed."
+        return "fig7-effect-all"
+    return "fig7-effect-some"

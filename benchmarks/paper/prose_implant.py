@@ -1,5 +1,6 @@
 """The report's sections on implant-fig8: Fig. 8 and Table I, and Sec. VII-B with Fig. 9
-(coverage of ribbons and single channels), from the raw results."""
+(coverage of ribbons and single channels), from the raw results (their words in
+``templates/table1.md`` and ``templates/coverage.md``)."""
 
 from __future__ import annotations
 
@@ -27,6 +28,7 @@ from .constants import BASELINE_CHANNELS, EPS_HEADLINE, ORDERS, PAPER_COVERAGE
 from .text import (
     count,
     figure_link,
+    fill,
     percent,
     range_text,
     run_note,
@@ -38,16 +40,6 @@ from .text import (
 )
 from .text import table as markdown_table
 
-TABLE1_INTRO = (
-    "For every channel count the RRT runs with each of {seeds} seeds (default settings, "
-    "time limit {limit:g} s per ribbon, up to {attempts} prioritised attempts) and the optimizer "
-    "(simultaneous) from every solved RRT plan. *RRT time* is the mean over all seeds (the "
-    "paper's is the mean of ten runs), *optimizer time* the mean over the optimized seeds, "
-    "its own final verification included; *total* is their sum, as in the paper. *Success*: "
-    "RRT: every ribbon solved and the plan verified; optimizer: its own ribbons returned (no "
-    "fallback) and verified. Objectives are means over the optimized seeds (rad²). The paper's "
-    "Table I gives times only."
-)
 TABLE1_HEADER = (
     "channels",
     "RRT success",
@@ -71,19 +63,21 @@ def section_table1(results: dict[str, dict[str, Any]], out: Path) -> str | None:
     options = raw["settings"]
     folder = out / "figures"
     parts = [
-        f"## Fig. 8 and Table I: channels per ribbon on `{raw['scenario']}`",
-        TABLE1_INTRO.format(
+        fill(
+            "table1",
+            "section",
+            scenario=raw["scenario"],
             seeds=len(options["seeds"]),
-            limit=options["time_limit"],
+            limit=f"{options['time_limit']:g}",
             attempts=options["rrt_attempts"],
         ),
         markdown_table(TABLE1_HEADER, [table1_row(entry) for entry in raw["counts"]]),
         run_note(raw, seed_text(options["seeds"])),
-        figure_link(out, figures.table1_plot(raw, folder), "Table I: times, ours and the paper's"),
+        figure_link(out, figures.table1_plot(raw, folder), "table1", "times-figure"),
     ]
     path = figures.fig8(raw, folder)
     if path is not None:
-        parts.append(figure_link(out, path, "Fig. 8: RRT and optimized ribbons in the implant"))
+        parts.append(figure_link(out, path, "table1", "fig8-figure"))
     parts.append(table1_discussion(raw))
     return "\n\n".join(parts)
 
@@ -118,11 +112,10 @@ def too_many_channels(raw: dict[str, Any]) -> str:
     found = raw["too_many_channels"]
     channels, error = found["channels"], found["error"]
     if error is not None:
-        return (
-            f"with {channels} channels per ribbon our scenario is invalid before planning "
-            f"(`{raw['scenario']}`, {error})"
+        return fill(
+            "table1", "too-many-invalid", channels=channels, scenario=raw["scenario"], error=error
         )
-    return f"with {channels} channels per ribbon our scenario is valid (not planned here)"
+    return fill("table1", "too-many-valid", channels=channels)
 
 
 def table1_discussion(raw: dict[str, Any]) -> str:
@@ -134,41 +127,32 @@ def table1_discussion(raw: dict[str, Any]) -> str:
     ok = sum(r.opt_ok() for r in runs)
     its = median([r.opt().iterations for r in runs if r.opt_ok()])
     low, high = channels[0], channels[-1]
-    return (
-        f"**Against the paper.** The paper's RRT time grows from {PAPER_RRT[low]} s ({low} "
-        f"channel{'s' if low > 1 else ''}) to {PAPER_RRT[high]} s ({high} channels) and its "
-        f"optimizer time from {PAPER_OPT[low]} s to {PAPER_OPT[high]} s. Our mean RRT times are "
-        f"{seconds(rrt[0])} s and {seconds(rrt[-1])} s "
-        f"({range_text(rrt, 2)} s over the {words(len(channels))} counts; the paper's are "
-        f"{range_text(rrt_ratio, 0)} times ours) and our optimizer times {seconds(opt[0])} s "
-        f"and {seconds(opt[-1])} s ({range_text(opt, 2)} s; the paper's "
-        f"{range_text(opt_ratio, 0)} times ours); the pipeline (RRT, optimizer, verifier) "
-        f"succeeded on {ok} of {len(runs)} runs. The times are not comparable one to one: the "
-        f"paper's is C++ with Bullet on a 3.5 GHz i7 core, ours is Python with coal and Clarabel "
-        f"on the machine above (one pinned core); our RRT has features the paper does not "
-        f"describe (connecting straight to free targets, restarts, prioritised re-planning) "
-        f"and our optimizer restores the dynamics and the entry plane after every step (see "
-        f"`ribbonplan/planning/sqp/run.py`; median {its:.0f} iterations per run here, the paper "
-        f"gives no count); and our implant, tumours and dwell poses are re-created from the "
-        f"paper's text (`ribbonplan/scenarios/{raw['scenario']}.yaml`), not its files. The "
-        f"paper found no solution above {words(high)} channels; {too_many_channels(raw)}."
+    return fill(
+        "table1",
+        "paper",
+        paper_rrt_low=str(PAPER_RRT[low]),
+        low=low,
+        plural="s" if low > 1 else "",
+        paper_rrt_high=str(PAPER_RRT[high]),
+        high=high,
+        paper_opt_low=str(PAPER_OPT[low]),
+        paper_opt_high=str(PAPER_OPT[high]),
+        rrt_low=seconds(rrt[0]),
+        rrt_high=seconds(rrt[-1]),
+        rrt_range=range_text(rrt, 2),
+        counts=words(len(channels)),
+        rrt_ratio=range_text(rrt_ratio, 0),
+        opt_low=seconds(opt[0]),
+        opt_high=seconds(opt[-1]),
+        opt_range=range_text(opt, 2),
+        opt_ratio=range_text(opt_ratio, 0),
+        ok=ok,
+        runs=len(runs),
+        iterations=f"{its:.0f}",
+        scenario=raw["scenario"],
+        high_words=words(high),
+        too_many=too_many_channels(raw),
     )
-
-
-COVERAGE_INTRO = (
-    "Coverage (the contract's, after Garg et al.): the fraction of tumour grid points ({grid:g} "
-    "mm grid) with a dwell point of a solved ribbon within eps; dwell points are the centres of "
-    "the ~{source:g} mm cells of each channel's dwell segment; `eps_100` is the least eps "
-    "covering every point. *Ribbons*: `{scenario}` through the full pipeline. *Single "
-    "channels*: the baseline of `ribbonplan.evaluation.baseline`: every channel of every dwell "
-    "group becomes its own one-channel ribbon at the same dwell segment (pitch reduced by the "
-    "clearance plus {margin} mm), planned by the sequential RRT in one attempt (time limit "
-    "{limit:g} s per channel), each solved channel an obstacle for the next, farthest from the "
-    "entry first or nearest first. The paper's comparison uses {few} channels per group "
-    "({few_total} channels, its Fig. 9a); we also run {many} per group ({many_total}, the full "
-    "placement of its Fig. 8b). For the single channels, figures are median (min-max) over the "
-    "seeds."
-)
 
 
 def section_coverage(results: dict[str, dict[str, Any]], out: Path) -> str | None:
@@ -177,27 +161,32 @@ def section_coverage(results: dict[str, dict[str, Any]], out: Path) -> str | Non
     if cov is None or base is None:
         return None
     folder = out / "figures"
+    counts = channel_counts(base)
     parts = [
-        "## Sec. VII-B and Fig. 9: coverage, ribbons versus single channels",
-        COVERAGE_INTRO.format(
-            grid=cov["grid"],
-            source=cov["source_length"],
+        fill(
+            "coverage",
+            "section",
+            grid=f"{cov['grid']:g}",
+            source=f"{cov['source_length']:g}",
             scenario=cov["scenario"],
-            margin=base["settings"]["margin"],
-            limit=base["settings"]["time_limit"],
-            **channel_counts(base),
+            margin=str(base["settings"]["margin"]),
+            limit=f"{base['settings']['time_limit']:g}",
+            few=counts["few"],
+            few_total=counts["few_total"],
+            many=counts["many"],
+            many_total=counts["many_total"],
         ),
         coverage_table(cov, base),
         coverage_note(cov, base),
-        figure_link(out, figures.coverage_plot(cov, base, folder), "Coverage curves"),
-        figure_link(out, figures.fig9(cov, base, folder), "Fig. 9: single channels, both orders"),
+        figure_link(out, figures.coverage_plot(cov, base, folder), "coverage", "curves-figure"),
+        figure_link(out, figures.fig9(cov, base, folder), "coverage", "fig9-figure"),
         coverage_discussion(cov, base),
         *dose_view(cov, base),
     ]
     return "\n\n".join(parts)
 
 
-def channel_counts(base: dict[str, Any]) -> dict[str, Any]:
+def channel_counts(base: dict[str, Any]) -> dict[str, str | int]:
     """The baseline's two channel counts per group, in words, and their channel totals."""
     groups = base["runs"][0]["groups"]
     few, many = BASELINE_CHANNELS
@@ -254,8 +243,8 @@ def tumour_text(cov: dict[str, Any]) -> str:
     kinds = {next(iter(shape)) for shape in shapes}
     radii = {shape["sphere"]["radius"] for shape in shapes} if kinds == {"sphere"} else set()
     if len(radii) == 1:
-        return f"{words(len(shapes))} spheres of radius {radii.pop():g} mm"
-    return f"{words(len(shapes))} tumours"
+        return fill("coverage", "spheres", count=words(len(shapes)), radius=f"{radii.pop():g}")
+    return fill("coverage", "tumours", count=words(len(shapes)))
 
 
 def coverage_table(cov: dict[str, Any], base: dict[str, Any]) -> str:
@@ -275,10 +264,14 @@ def coverage_table(cov: dict[str, Any], base: dict[str, Any]) -> str:
         "paper at 21 mm",
     )
     tumour = ribbons[BASELINE_CHANNELS[0]]["coverage"]["tumour_points"]
-    return (
-        markdown_table(header, rows)
-        + f"\n\n{tumour} tumour points ({cov['grid']:g} mm grid, {tumour_text(cov)})."
+    points = fill(
+        "coverage",
+        "tumour-points",
+        points=tumour,
+        grid=f"{cov['grid']:g}",
+        tumours=tumour_text(cov),
     )
+    return f"{markdown_table(header, rows)}\n\n{points}"
 
 
 def coverage_discussion(cov: dict[str, Any], base: dict[str, Any]) -> str:
@@ -287,9 +280,10 @@ def coverage_discussion(cov: dict[str, Any], base: dict[str, Any]) -> str:
     few, many = (ribbons[c] for c in BASELINE_CHANNELS)
     at = {c: fraction(ribbons[c]["coverage"], EPS_HEADLINE) for c in BASELINE_CHANNELS}
     lost = {case: [e["ribbons"] - e["solved"] for e in entries] for case, entries in single.items()}
-    failures = "; ".join(
-        f"{c} per group, {o} first: {spread(v, lambda x: f'{x:g}')}" for (c, o), v in lost.items()
-    )
+    failures = [
+        fill("coverage", "unsolved", channels=c, order=o, unsolved=spread(v, lambda x: f"{x:g}"))
+        for (c, o), v in lost.items()
+    ]
     every = all(e["solved"] == e["ribbons"] for entries in single.values() for e in entries)
     same = all(
         same_coverage(e["coverage"], ribbons[c]["coverage"])
@@ -297,56 +291,25 @@ def coverage_discussion(cov: dict[str, Any], base: dict[str, Any]) -> str:
         for e in entries
     )
     counts = channel_counts(base)
-    text = (
-        f"**Against the paper.** The paper reports 100% coverage at 21 mm for its ribbons and "
-        f"54% for the single channels of its Fig. 9a, whose planner could not fit more than "
-        f"three channels per group and left dwell segments unreached. Our ribbons cover "
-        f"{percent(at[many['channels']])} at 21 mm with {counts['many']} channels per ribbon "
-        f"(full coverage from {many['coverage']['eps_100']:.1f} mm) and "
-        f"{percent(at[few['channels']])} with {counts['few']} (from "
-        f"{few['coverage']['eps_100']:.1f} mm). Single channels left unsolved (median, min-max "
-        f"over the seeds): {failures}. "
-    )
-    text += coverage_verdict(every and same)
+    sentences = [
+        fill(
+            "coverage",
+            "paper",
+            many_coverage=percent(at[many["channels"]]),
+            many=counts["many"],
+            many_eps=f"{many['coverage']['eps_100']:.1f}",
+            few_coverage=percent(at[few["channels"]]),
+            few=counts["few"],
+            few_eps=f"{few['coverage']['eps_100']:.1f}",
+            unsolved="; ".join(failures),
+        ),
+        fill("coverage", "all-reached" if every and same else "some-lost"),
+    ]
     if at[many["channels"]] < PAPER_COVERAGE["ribbons"] and many["solved"] == many["ribbons"]:
-        text += (
-            "Every ribbon was solved, so our ribbons' shortfall from the paper's 100% at "
-            "21 mm comes from where the dwell segments are (coverage depends on nothing "
-            "else), and ours (tumour centres and radii, dwell poses) are placed from the "
-            "paper's description, not its files. "
-        )
-    return text + (
-        "Our baseline is also not Garg et al.'s planner: it is our RRT with one-channel "
-        "ribbons (narrower than a ribbon's pitch by the clearance plus the planning margin), "
-        "planned in one attempt in the chosen order."
-    )
+        sentences.append(fill("coverage", "shortfall"))
+    return " ".join([*sentences, fill("coverage", "our-baseline")])
 
 
-def coverage_verdict(same: bool) -> str:
-    """Whether the single channels reach the ribbons' coverage, in a sentence or two."""
-    if same:
-        return (
-            "Every single-channel plan reached every dwell segment, in both orders and on "
-            "every seed, so its coverage equals that of the ribbons with the same channel "
-            "count (the curves coincide at every radius, and so does `eps_100`): in our "
-            "re-created implant the single channels do not crowd each other out, and the "
-            "paper's gap between ribbons and single channels does not appear. "
-        )
-    return (
-        "Where single channels are unsolved their dwell points are lost, and their "
-        "coverage is below the ribbons' with the same channel count. "
-    )
-
-
-DOSE_INTRO = (
-    "**The dose view.** The same plans in the clinic's terms: the dwell times of every plan "
-    "optimized by `ribbonplan dose` (TG-43, source `{source}`, S_K {air_kerma_strength:g} U, "
-    "candidate dwells every {step:g} mm along each channel's dwell segment, the LP of "
-    "`ribbonplan.dose.optimize`) for the same prescription, {prescription:g} Gy. V100 and V150 "
-    "are the fractions of tumour points receiving at least 100 % and 150 % of it; D90 and D98 "
-    "the dose that 90 % and 98 % of them receive at least. For the single channels, median "
-    "(min-max) over the seeds."
-)
 DOSE_HEADER = ("plan", "V100", "V150", "D90 Gy", "D98 Gy", "total time s", "dwells with time")
 
 
@@ -384,8 +347,17 @@ def dose_view(cov: dict[str, Any], base: dict[str, Any]) -> list[str]:
             rows.append(
                 [single_label(group[0], seed=False), *dose_cells([e["dose"] for e in group])]
             )
+    dose = cov["settings"]["dose"]
+    intro = fill(
+        "coverage",
+        "dose-intro",
+        source=dose["source"],
+        air_kerma_strength=f"{dose['air_kerma_strength']:g}",
+        step=f"{dose['step']:g}",
+        prescription=f"{dose['prescription']:g}",
+    )
     return [
-        DOSE_INTRO.format(**cov["settings"]["dose"]),
+        intro,
         markdown_table(DOSE_HEADER, rows),
         dose_discussion(ribbons, single),
     ]
@@ -401,18 +373,19 @@ def dose_discussion(ribbons: dict[int, Any], single: dict[tuple[int, str], list]
         d90 = max(abs(ours["D90"] - d["D90"]) for d in others)
         equal = equal and gap < 1e-9 and d90 < 1e-9
         parts.append(
-            f"with {words(channels)} channels per group the ribbons reach V100 "
-            f"{percent(ours['V100'])} and D90 {ours['D90']:.2f} Gy, the single channels within "
-            f"{gap * 100:.1f} percentage points of V100 and {d90:.2f} Gy of D90"
+            fill(
+                "coverage",
+                "dose-count",
+                channels=words(channels),
+                v100=percent(ours["V100"]),
+                d90=f"{ours['D90']:.2f}",
+                v100_gap=f"{gap * 100:.1f}",
+                d90_gap=f"{d90:.2f}",
+            )
         )
-    text = "At the same prescription, " + "; ".join(parts) + ". "
+    text = fill("coverage", "dose-paper", counts="; ".join(parts))
     plans = [*ribbons.values(), *(e for group in single.values() for e in group)]
     if not all(e["solved"] == e["ribbons"] for e in plans):
-        return text + "Where channels are unsolved their dwell positions are lost to the LP."
+        return " ".join([text, fill("coverage", "dose-lost")])
     alike = "are the same, and so is the dose" if equal else "nearly coincide, and so does the dose"
-    return text + (
-        "Every channel of both methods was solved, and a channel's candidate dwell positions "
-        f"lie on its dwell segment, which the scenario fixes: they {alike}. As for coverage, "
-        "the dose tells ribbons and single channels apart only where the single channels leave "
-        "dwell segments unreached."
-    )
+    return " ".join([text, fill("coverage", "dose-solved", alike=alike)])

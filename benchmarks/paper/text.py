@@ -1,13 +1,71 @@
-"""Markdown and number formatting shared by the report's sections."""
+"""Markdown and number formatting shared by the report's sections, and the templates that
+hold the report's words.
+
+The words of ``results.md`` are in ``templates/<section>.md`` beside this module (the report
+is made from the checkout, so they are found from it). In such a file every template begins
+at a line ``<!-- template NAME -->`` and runs to the next one, the blank lines around it
+dropped; text before the first is a note to the reader. A template is a
+:class:`string.Template`: ``$name`` (or ``${name}``) is a value the Python computes, already
+formatted (numbers by the helpers below, tables by :func:`table`), and ``$$`` a dollar sign.
+"""
 
 from __future__ import annotations
 
+import functools
 import math
+import re
 from collections.abc import Callable, Sequence
 from pathlib import Path
+from string import Template
 from typing import Any
 
 from .aggregate import median
+
+#: The folder of the report's templates.
+TEMPLATES = Path(__file__).with_name("templates")
+#: The line that begins a template, and its name.
+TEMPLATE_START = re.compile(r"^<!-- template (\S+) -->\n", re.MULTILINE)
+
+
+@functools.cache
+def templates(section: str) -> dict[str, Template]:
+    """The templates of ``templates/<section>.md`` by name.
+
+    Raises:
+        ValueError: a name is given twice, or a template has a ``$`` that is no placeholder.
+    """
+    path = TEMPLATES / f"{section}.md"
+    pieces = TEMPLATE_START.split(path.read_text("utf-8"))[1:]
+    found: dict[str, Template] = {}
+    for name, body in zip(pieces[::2], pieces[1::2], strict=True):
+        template = Template(body.strip("\n"))
+        if name in found or not template.is_valid():
+            problem = "is given twice" if name in found else "has a $ that is no placeholder"
+            raise ValueError(f"{path}: template {name} {problem}")
+        found[name] = template
+    return found
+
+
+def fill(section: str, name: str, **values: str | int) -> str:
+    """Template ``name`` of ``templates/<section>.md`` with its placeholders replaced by
+    ``values`` (text, or counts).
+
+    Raises:
+        KeyError: there is no such template.
+        ValueError: a placeholder has no value, or a value no placeholder.
+        TypeError: a value is a float (format it first: its digits are the caller's choice).
+    """
+    template = templates(section)[name]
+    wanted, given = set(template.get_identifiers()), set(values)
+    if wanted != given:
+        raise ValueError(
+            f"template {section}/{name}: no value for {sorted(wanted - given)}, "
+            f"no placeholder for {sorted(given - wanted)}"
+        )
+    floats = sorted(key for key, value in values.items() if isinstance(value, float))
+    if floats:
+        raise TypeError(f"template {section}/{name}: unformatted numbers {floats}")
+    return template.substitute(values)
 
 
 def table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> str:
@@ -70,18 +128,14 @@ def seed_text(seeds: Sequence[int]) -> str:
 def short_stamp(raw: dict[str, Any]) -> str:
     """The run of an experiment's raw results, for the line under its tables."""
     run = raw["run"]
-    return (
-        f"{run['cpu']}, {run['cpus']} CPUs ({run['pinned']}), Python {run['python']}, "
-        f"commit {run['commit']}, {run['date']}; `{run['command']}`"
-    )
+    keys = ("cpu", "cpus", "pinned", "python", "commit", "date", "command")
+    return fill("report", "short-stamp", **{key: run[key] for key in keys})
 
 
 def stamp(run: dict[str, Any]) -> str:
     """A run in one line: date, commit, machine, pinning and command, for the header."""
-    return (
-        f"run {run['date']}, commit {run['commit']}, {run['machine']} ({run['pinned']}); "
-        f"`{run['command']}`"
-    )
+    keys = ("date", "commit", "machine", "pinned", "command")
+    return fill("report", "stamp", **{key: run[key] for key in keys})
 
 
 def same_run(a: dict[str, Any], b: dict[str, Any]) -> bool:
@@ -97,12 +151,13 @@ def run_key(raw: dict[str, Any]) -> tuple:
 
 def run_note(raw: dict[str, Any], seeds: str) -> str:
     """The line under a table: its seeds and the run of its raw results."""
-    return f"*{seeds}; {short_stamp(raw)}*"
+    return fill("report", "run-note", seeds=seeds, run=short_stamp(raw))
 
 
-def figure_link(out: Path, path: Path, alt: str) -> str:
-    """Markdown image of ``path`` relative to ``out``, the folder of ``results.md``."""
-    return f"![{alt}]({path.relative_to(out).as_posix()})"
+def figure_link(out: Path, path: Path, section: str, name: str) -> str:
+    """Template ``name`` of ``templates/<section>.md`` (a markdown image) showing ``path``,
+    relative to ``out``, the folder of ``results.md``."""
+    return fill(section, name, path=path.relative_to(out).as_posix())
 
 
 def minutes(raws: Sequence[dict[str, Any]]) -> float:
@@ -114,6 +169,14 @@ def ran_in(raws: Sequence[dict[str, Any]]) -> str:
     """A section's closing line: how long its experiments ran, each on its own when they
     came from several runs (which may have overlapped)."""
     if len({run_key(raw) for raw in raws}) <= 1:
-        return f"*This section ran in {minutes(raws):.1f} min.*"
-    each = ", ".join(f"{raw['experiment']} {minutes([raw]):.1f} min" for raw in raws)
-    return f"*This section's experiments ran in separate runs: {each}.*"
+        return fill("report", "ran-in", minutes=f"{minutes(raws):.1f}")
+    each = [
+        fill(
+            "report",
+            "experiment-minutes",
+            experiment=raw["experiment"],
+            minutes=f"{minutes([raw]):.1f}",
+        )
+        for raw in raws
+    ]
+    return fill("report", "ran-in-separately", experiments=", ".join(each))
