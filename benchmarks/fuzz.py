@@ -154,7 +154,7 @@ def _scenario_runs(rng, work: Path, folder: str, timeout: float) -> list[tuple[s
 def _plan_runs(
     rng, work: Path, folder: str, timeout: float, heavy: bool
 ) -> list[tuple[str, str, str]]:
-    name = rng.choices(PLANNED, weights=(5, 4, 1))[0]  # implant-fig8 loads in 0.5 s
+    name = rng.choices(PLANNED, weights=(5, 4, 1))[0]  # implant-fig8's mesh loads slowest
     base = json.loads((Path(folder) / f"{name}.plan.json").read_text())
     plan = work / "p.json"
     _write(plan, base, rng)

@@ -43,8 +43,8 @@ class WorkLimits:
 
     Attributes:
         sweep_samples: most cross-sections the verifier sweeps over all ribbons of a plan
-            (about 35 kB each with every check: 3.5 GB and a minute or so at the limit of
-            10^5, 30 times the demo plan's 3,000).
+            (10^5, 30 times the demo plan's 3,000; the memory of one is in README.md's table
+            of the work limits).
         grid_points: most grid points of the tumours' grid boxes (before the inside test), or
             of the dose grid (about 50 bytes each; 2 x 10^7 is a 0.1 mm grid over a 27 mm cube).
         dwells: most candidate dwells of ``dose`` in one channel (``step``; 2 x 10^4, a

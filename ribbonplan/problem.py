@@ -68,8 +68,8 @@ class Problem:
 
     @cached_property
     def wall(self) -> Solid:
-        """The extended implant as a coal BVH solid, built once on first use (it takes about
-        0.1 s for the 13,000 triangles of implant-fig8) and shared by loader, planners and
+        """The extended implant as a coal BVH solid, built once on first use (a tree over
+        every triangle, 13,000 for implant-fig8) and shared by loader, planners and
         verifier."""
         return mesh_solid(self.extended_implant)
 

@@ -62,8 +62,9 @@ SQP_TOTAL_SHRINK = 1e-5
 #: What the single-channel baseline leaves between neighbouring channels' dwell segments
 #: beyond the clearance (mm). Larger than the RRT's margin plus its hull errors (0.02 + up to
 #: 0.025 mm): next to a neighbour exactly ``clearance`` away a channel cannot leave its start
-#: (measured on multi-ribbon and implant-fig8 with 2 and 3 channels, seeds 0 and 1: with
-#: 0.05 mm a third to a half of the channels fail, with 0.25 mm all are solved in about 2 s).
+#: (when it was chosen, on multi-ribbon and implant-fig8 with 2 and 3 channels, seeds 0 and
+#: 1, many channels failed with 0.05 mm and all were solved with 0.25 mm; the baseline's
+#: results with it are in docs/results/baseline.json and docs/results/protocol.json).
 SINGLE_CHANNEL_MARGIN = 0.25
 
 

@@ -246,7 +246,8 @@ def _swept_steps(ribbon: RibbonPlan, longest: float) -> np.ndarray:
 
 def _check_sweep_work(ribbons: list[RibbonPlan], longest: float) -> None:
     """Refuse, before sweeping, a plan whose sweep is past the ``sweep_samples`` work limit
-    (:mod:`ribbonplan.limits`; about 35 kB per cross-section, all checks included)."""
+    (:mod:`ribbonplan.limits`; the memory of a cross-section is in README.md's table of the
+    work limits)."""
     spacing = VERIFY_SAMPLE_SPACING
     total = sum(2 + int(sweep_counts(_swept_steps(r, longest), spacing).sum()) for r in ribbons)
     check_work(

@@ -25,7 +25,9 @@ from .dwells import DwellPlan, dose_at
 
 #: Point-dwell pairs per block when the dose is evaluated on a grid: the engine's temporaries,
 #: a few (points, dwells) float64 matrices, stay about 1 MB each, within the processor's
-#: caches (blocks of 20000 points, about 3.5 MB each with 22 dwells, took twice as long).
+#: caches (blocks of 20000 points, about 3.5 MB each with 22 dwells, were slower; the
+#: commands that make the grid, ``dose`` and ``dicom``, are timed by ``python -m
+#: benchmarks.commands``, see docs/results/commands.json).
 BLOCK_PAIRS = 1 << 17
 
 

@@ -27,8 +27,8 @@ R_MIN_CM = 0.01
 MM_PER_CM = 10.0
 #: Point-dwell pairs evaluated at once by :func:`dose_rate_matrix`: few enough that the
 #: engine's temporaries (a few dozen arrays of this many floats) stay near the processor
-#: (about 1.5 times faster than one pass over 10^6 pairs), enough that the per-call cost of
-#: numpy's few dozen calls is small.
+#: (faster than one pass over 10^6 pairs; ``python -m benchmarks.dose`` times the dose-rate
+#: rows of the LP), enough that the per-call cost of numpy's few dozen calls is small.
 CHUNK_PAIRS = 65536
 
 

@@ -12,8 +12,9 @@ column of the grid is filled between pairs of its crossings with the tumour's me
 exact 2D orientation tests, and only the few points within a few micrometres of the surface
 (where a float32 ray test and the exact geometry may disagree) go through trimesh's ray test.
 The result is the set the brute-force ``mesh.contains`` test on every grid point gives
-(``tests/test_coverage.py`` keeps that test as the reference); about 0.15 s instead of 7 s for
-the 1.1 million points of ``implant-fig8`` at a 0.2 mm grid (``benchmarks/coverage.py``).
+(``tests/test_coverage.py`` keeps that test as the reference), in a small fraction of its
+time: ``python -m benchmarks.coverage --reference`` times both on ``implant-fig8`` (the figures
+are in README.md, Benchmarks).
 """
 
 from __future__ import annotations

@@ -207,7 +207,8 @@ def falloff_points(problem: Problem, tumour: np.ndarray) -> np.ndarray:
     index = np.argwhere(outside)
     points = (index + low) * spacing
     # The tree's shape changes how fast the nearest distances are found, not what they are;
-    # midpoint splits of unshrunk cells were measured 2.5 times faster on these grid points.
+    # midpoint splits of unshrunk cells were measured faster on these grid points (``python -m
+    # benchmarks.dose`` times the structures' points).
     tree = cKDTree(tumour, balanced_tree=False, compact_nodes=False)
     distance, _ = tree.query(points, distance_upper_bound=FALLOFF_MARGIN)
     return points[np.isfinite(distance)]

@@ -63,8 +63,8 @@ SCENE_COLOURS = (IMPLANT_COLOUR, OBSTACLE_COLOUR, TUMOUR_COLOUR)
 #: Isodose levels drawn, as fractions of the prescription, with their colours and opacities.
 ISODOSE_LEVELS = (1.0, 1.5)
 ISODOSE_STYLE = {1.0: ("#ffd700", 0.25), 1.5: ("#ff4500", 0.4)}
-#: Grid spacing (mm) of the dose behind the isodose surfaces (2 mm keeps the demo's page
-#: near 4 MB; 1 mm would make it 8 times larger).
+#: Grid spacing (mm) of the dose behind the isodose surfaces (the page holds every grid value
+#: around the dose: 1 mm would hold 8 times as many as 2 mm).
 ISODOSE_SPACING = 2.0
 
 #: The ribbons' palette: plotly's D3 without its red, purple and grey (the obstacles', the

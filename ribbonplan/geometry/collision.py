@@ -68,7 +68,7 @@ def _clone_build_works() -> bool:
     """Whether cloning a template Convex and writing its point buffer yields independent pieces.
 
     coal 3 exposes ``Convex.points()`` and ``Convex.center`` as writable views of the C++
-    buffers and ``clone()`` deep-copies them, which is ~4x faster than the constructor. Checked
+    buffers and ``clone()`` deep-copies them, which is faster than the constructor. Checked
     once at import so that a coal build behaving differently falls back to the constructor.
     """
     template = _hexahedron(_unit_cube_vertices())

@@ -102,9 +102,9 @@ class RRTSettings:
             the total curvature long before the entry.
         steer_probability: probability, in [0, 1], that a sampled twist is the one turning the
             normal towards the target (when there is one; the rest are zero or uniform).
-            Random twists spend the torsion budget: 0.65 instead of 0.5 cut narrow-passage's
-            iterations by a quarter (seeds 30..229) for 7-12% more on homotopy and two-walls
-            (seeds 0..99), which need far fewer.
+            Random twists spend the torsion budget: 0.65 rather than 0.5 took fewer
+            iterations on narrow-passage for a few more on homotopy and two-walls, which need
+            far fewer (``python -m benchmarks.rrt`` reports the iterations per scenario).
         twist_hysteresis: the twist towards the target keeps the sign of the node's last twist
             when that way round is at most this much (rad, finite, >= 0) longer than a quarter
             turn (so that twisting does not dither).

@@ -3,11 +3,12 @@
 An extension samples ``K`` steps (:class:`~.sampling.ControlSampler`), integrates each at the
 fractions ``j / m`` of its step (``m`` sub-pieces, enough for the sharpest candidate's hull
 error, :func:`~.validity.edge_subdivision`) and keeps the one whose end is closest to the aim
-point. This runs ~8.5k times per narrow ribbon, so it is written as few numpy calls on small
-arrays: :func:`step_transforms` is :func:`ribbonplan.kinematics.step_transform` with its
-entries computed straight into the output (the same operations in the same order, so the
-same bits), and the sub-piece count comes from the largest hull error alone (the count is
-monotone in it). Lengths are millimetres, angles radians.
+point. This runs for every step an extension takes, the RRT's innermost loop, so it is
+written as few numpy calls on small arrays: :func:`step_transforms` is
+:func:`ribbonplan.kinematics.step_transform` with its entries computed straight into the
+output (the same operations in the same order, so the same bits), and the sub-piece count
+comes from the largest hull error alone (the count is monotone in it). Lengths are
+millimetres, angles radians.
 """
 
 from __future__ import annotations
