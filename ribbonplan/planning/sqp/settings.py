@@ -37,7 +37,7 @@ class SQPSettings:
         initial_mu: initial penalty weight of the constraint violations (rad^2 per mm or
             rad). TrajOpt's 10 suits objectives of order 1 per unit of violation; here the
             objective is a few tenths of rad^2 and the constraints' multipliers are below
-            0.1, so 10 only makes the QPs LP-like (OSQP ~10x slower) and the merit reject
+            0.1, so 10 only makes the QPs LP-like (OSQP much slower) and the merit reject
             good steps over tiny violations; mu still grows x10 when violations remain.
         mu_factor: factor of mu when the steps stall with violated constraints.
         max_mu_increases: how often mu may grow.
