@@ -188,35 +188,45 @@ def naming_plan(args: argparse.Namespace):
     return naming_file(args.plan)
 
 
+#: The arguments (``args`` attributes) of the commands that name a file or folder the command
+#: reads, besides SCENARIO (whose meshes :func:`command_inputs` adds): every one is an input
+#: that no output may write over or remove.
+INPUT_ARGUMENTS = ("plan", "dwells", "along_away", "dicom_dir")
+
+
+def command_inputs(args: argparse.Namespace, problem: Problem | None = None) -> list[Path]:
+    """Every file the command of ``args`` reads: the scenario file of ``problem`` and every
+    mesh it names, and each argument of :data:`INPUT_ARGUMENTS` that is given."""
+    from ribbonplan.io.scenario import scenario_files
+
+    inputs = [] if problem is None else list(scenario_files(problem))
+    given = (getattr(args, name, None) for name in INPUT_ARGUMENTS)
+    return inputs + [Path(value) for value in given if value is not None]
+
+
 def check_output(
     args: argparse.Namespace,
-    problem: Problem,
+    problem: Problem | None,
     target: str | Path,
     option: str = "--out",
     *,
     folder: bool = False,
     writes: Iterable[str] = (),
-    extra_inputs: Iterable[str | Path] = (),
 ) -> Path:
-    """Check an output path of a command before any work (``dicom`` and every other command
-    call this): not one of the command's inputs (the scenario file, its meshes, ``args.plan``
-    and any ``extra_inputs``), a file where a file is written and a folder where a folder is,
-    in a writable place. ``folder``: ``target`` is a folder of outputs, ``writes`` the names
-    of its entries (a trailing ``/`` for a folder). See
+    """Check an output path of a command before any work (every command that writes calls
+    this): not one of the command's inputs (:func:`command_inputs`), no input inside a folder
+    entry it replaces, a file where a file is written and a folder where a folder is, in a
+    writable place. ``folder``: ``target`` is a folder of outputs, ``writes`` the names of its
+    entries (a trailing ``/`` for a folder). See
     :func:`ribbonplan.io.files.check_output_path`.
 
     Raises:
         OutputError: naming ``option`` and the problem.
     """
     from ribbonplan.io.files import check_output_path
-    from ribbonplan.io.scenario import scenario_files
 
-    inputs = [*scenario_files(problem), *_plan_inputs(args), *extra_inputs]
+    inputs = command_inputs(args, problem)
     return check_output_path(target, option, folder=folder, inputs=inputs, writes=writes)
-
-
-def _plan_inputs(args: argparse.Namespace) -> list[Path]:
-    return [Path(args.plan)] if getattr(args, "plan", None) else []
 
 
 def exit_code_of(error: RibbonplanError) -> int:

@@ -23,6 +23,7 @@ from ribbonplan.exporters.dicom import (
     DEFAULT_MATERIAL_HU,
     DEFAULT_VOXEL,
     DicomOptions,
+    output_names,
 )
 from ribbonplan.exporters.dicom.common import PHANTOM, PHANTOM_NAME
 from ribbonplan.pipeline import InvalidPlanError, export_dicom
@@ -148,8 +149,8 @@ def run(args: argparse.Namespace) -> int:
     """Verify the plan and write the study; exit 3 (nothing written) when the plan breaks a
     rule, 4 when some ribbons are unsolved (the solved ones are written)."""
     problem = load_problem(args)
-    extra = [] if args.dwells is None else [args.dwells]
-    check_output(args, problem, args.out, folder=True, extra_inputs=extra)
+    writes = output_names(dose=args.dwells is not None)
+    check_output(args, problem, args.out, folder=True, writes=writes)
     plan = load_plan(args, problem, ribbons=False)
     dwells = None
     if args.dwells is not None:

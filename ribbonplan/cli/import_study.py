@@ -9,9 +9,8 @@ from pathlib import Path
 from ribbonplan import checks
 from ribbonplan.errors import InputError
 from ribbonplan.io.dicom_import import Request, import_study
-from ribbonplan.io.files import check_output_path
 
-from .common import EXIT_OK, flags_of, stdout_console
+from .common import EXIT_OK, check_output, flags_of, stdout_console
 
 #: The options of the library parameters its errors may name.
 FLAGS = flags_of("entry", "implant", "tumours", "organs", "obstacles")
@@ -86,7 +85,7 @@ def run(args: argparse.Namespace) -> int:
     source, out = args.dicom_dir.resolve(), args.out.resolve()
     if out == source or source in out.parents:
         raise InputError("--out", f"{args.out} is inside DICOM_DIR; write elsewhere")
-    check_output_path(args.out, "--out", folder=True, writes=[f"{name}.yaml"])
+    check_output(args, None, args.out, folder=True, writes=[f"{name}.yaml"])
     written = import_study(args.dicom_dir, args.out, request, name)
     stdout_console().print(f"wrote {written} and its meshes", highlight=False)
     return EXIT_OK

@@ -17,10 +17,10 @@ import numpy as np
 
 from ribbonplan.dose import dose_rate, load_source
 from ribbonplan.errors import InputError
-from ribbonplan.io.files import check_output_path, write_atomically
+from ribbonplan.io.files import write_atomically
 from ribbonplan.reading import read_text
 
-from .common import EXIT_OK, flags_of
+from .common import EXIT_OK, check_output, flags_of
 
 COLUMNS = ("z_cm", "y_cm")
 DOSE_COLUMN = "dose_rate_cGy_per_h_per_U"
@@ -52,7 +52,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     """Read the points, compute the dose rate per U and write ``--out``."""
     source = load_source(args.source)
-    check_output_path(args.out, "--out", inputs=[args.along_away])
+    check_output(args, None, args.out)
     rows, z, y = read_along_away(args.along_away)
     rates = dose_rate(source, np.hypot(z, y), np.degrees(np.arctan2(np.abs(y), z)))
 

@@ -53,10 +53,9 @@ def run(args: argparse.Namespace) -> int:
     html, png = args.html, args.png
     if html is None and png is None:
         html = str(Path(args.plan).with_suffix(".html"))
-    dwells = [] if args.dwells is None else [args.dwells]
     for option, path in (("--html", html), ("--png", png)):
         if path is not None:
-            check_output(args, problem, path, option, extra_inputs=dwells)
+            check_output(args, problem, path, option)
     if html is not None and png is not None and Path(html).resolve() == Path(png).resolve():
         raise OutputError("--png", f"{png!r} is also the --html file")
     views = ribbon_views(problem, plan)

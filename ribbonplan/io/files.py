@@ -12,9 +12,9 @@ lock on the output folder, so two runs writing the same folder leave the complet
 one of them, never a mixture.
 
 :func:`check_output_path` is every command's check of an output path before any work: not one
-of its inputs, a file where a file is wanted and a folder where a folder is, in a writable
-place. Any :class:`OSError` while writing becomes one :class:`~ribbonplan.errors.OutputError`
-naming the path.
+of its inputs, no input inside a folder entry it replaces (``ct/``, ``slicer/``), a file where
+a file is wanted and a folder where a folder is, in a writable place. Any :class:`OSError`
+while writing becomes one :class:`~ribbonplan.errors.OutputError` naming the path.
 """
 
 from __future__ import annotations
@@ -102,23 +102,22 @@ def check_output_path(
         field: the parameter that named it (the command line: its option), e.g. ``out``, for
             the message.
         folder: ``target`` is a folder of outputs (``export``, ``dose``...), else one file.
-        inputs: the command's input files (scenario, plan, meshes): none may be written over.
+        inputs: every file the command reads (scenario, its meshes, plan, dwell file...):
+            none may be written over, nor lie inside a folder entry the output replaces.
         writes: for a folder, the names of the entries it will write into it (a trailing
-            ``/`` for a folder entry).
+            ``/`` for a folder entry, which replaces the old folder of that name as a whole).
 
     Raises:
         OutputError: naming ``field`` when the target (or an entry it will write) is one of
-            the inputs, is a folder where a file is wanted or a file where a folder is, or
-            lies in a place that cannot be written.
+            the inputs or a folder it replaces holds one, is a folder where a file is wanted
+            or a file where a folder is, or lies in a place that cannot be written.
     """
     target = Path(target)
-    written = [target / name.rstrip("/") for name in writes] if folder else [target]
-    for path in written:
-        for source in inputs:
-            if _same(path, Path(source)):
-                raise OutputError(
-                    field, f"{str(path)!r} is an input of this command ({source}); write elsewhere"
-                )
+    names = list(writes) if folder else []
+    written = [target / name.rstrip("/") for name in names] if folder else [target]
+    replaced = [target / name.rstrip("/") for name in names if name.endswith("/")]
+    for source in inputs:
+        _check_kept(Path(source), written, replaced, field)
     if folder and target.exists() and not target.is_dir():
         raise OutputError(field, f"{str(target)!r} is a file, not a folder")
     if not folder and target.is_dir():
@@ -209,6 +208,35 @@ def _move_in(source: Path, destination: Path, staging: Path) -> None:
         retired = staging / f".old-{destination.name}"
         os.replace(destination, retired)
     os.replace(source, destination)
+
+
+def _check_kept(source: Path, written: list[Path], replaced: list[Path], field: str) -> None:
+    """Refuse outputs that would write over the input ``source`` (one of ``written`` is it)
+    or remove it (it lies inside one of the ``replaced`` folders)."""
+    for path in written:
+        if _same(path, source):
+            raise OutputError(
+                field, f"{str(path)!r} is an input of this command ({source}); write elsewhere"
+            )
+    for folder in replaced:
+        if _inside(source, folder):
+            raise OutputError(
+                field,
+                f"{str(folder)!r}, a folder this command replaces as a whole, holds an input of "
+                f"this command ({source}); move the input out of it or write elsewhere",
+            )
+
+
+def _inside(path: Path, folder: Path) -> bool:
+    """Whether ``path`` lies in ``folder`` at any depth: by the names given, or once symlinks
+    are followed (of the folders on the way, or of the path itself)."""
+    places = {
+        Path(os.path.abspath(path)),
+        Path(os.path.realpath(path.parent)) / path.name,
+        Path(os.path.realpath(path)),
+    }
+    folders = {Path(os.path.abspath(folder)), Path(os.path.realpath(folder))}
+    return any(place.is_relative_to(where) for place in places for where in folders)
 
 
 def _same(first: Path, second: Path) -> bool:

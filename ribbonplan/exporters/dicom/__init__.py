@@ -60,6 +60,7 @@ __all__ = [
     "DicomReport",
     "check_dwells",
     "export_dicom",
+    "output_names",
 ]
 
 #: Default voxel size of the synthetic CT (mm).
@@ -75,6 +76,12 @@ CT_DIR = "ct"
 RTSTRUCT = "rtstruct.dcm"
 RTPLAN = "rtplan.dcm"
 RTDOSE = "rtdose.dcm"
+
+
+def output_names(dose: bool) -> tuple[str, ...]:
+    """The entries :func:`export_dicom` writes into its folder (``ct/`` replaces an old
+    ``ct/`` as a whole), with ``dose`` (a dwell plan given) the RT Dose too."""
+    return (f"{CT_DIR}/", RTSTRUCT, RTPLAN) + ((RTDOSE,) if dose else ())
 
 
 @dataclass(frozen=True)
