@@ -23,11 +23,11 @@ from ribbonplan.evaluation.baseline import (
     garg_settings,
     plan_baseline,
     run_baseline,
+    write_baseline,
     write_single_channel_scenario,
 )
 from ribbonplan.evaluation.coverage import coverage, tumour_points
 from ribbonplan.geometry.ribbon import dwell_points
-from ribbonplan.io.plan import write_plan
 from ribbonplan.io.scenario import build_problem, load_scenario, resolve_scenario_path
 from ribbonplan.parallel import map_ordered
 from ribbonplan.planning.rrt import RRTSettings, entry_distance
@@ -142,7 +142,9 @@ def test_baseline_plan_is_valid_and_measurable(tmp_path, capsys):
     assert result.tumour_points == len(tumour_points(problem))
     assert 0 < result.fraction(21.0)[0] <= 1
     # The files work with the commands unchanged.
-    write_plan(run.plan, run.plan_path)
+    assert list(tmp_path.iterdir()) == []  # nothing written before write_baseline
+    assert write_baseline(run) == (run.scenario_path, run.plan_path)
+    assert load_scenario(run.scenario_path).scenario == run.problem.scenario
     assert main(["verify", str(run.scenario_path), str(run.plan_path)]) == 0
     capsys.readouterr()
     command = ["coverage", str(run.scenario_path), str(run.plan_path), "--eps", "21", "--json"]
@@ -261,7 +263,7 @@ def test_garg_plan_passes_verify_against_its_own_scenario(tmp_path, capsys):
     twists = np.abs(np.concatenate([r.steps[:, 2] for r in run.plan.ribbons]))
     ribbon_bound = problem.limits.max_torsion * problem.limits.max_step
     assert ribbon_bound < twists.max() <= GARG_STEP_TWIST  # torsion free: beyond a ribbon's
-    write_plan(run.plan, run.plan_path)
+    write_baseline(run)
     assert main(["verify", str(run.scenario_path), str(run.plan_path)]) == 0
     capsys.readouterr()
 

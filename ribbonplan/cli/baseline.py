@@ -14,7 +14,9 @@ from ribbonplan.evaluation.baseline import (
     BASELINE_TIME_LIMIT,
     baseline_paths,
     run_baseline,
+    write_baseline,
 )
+from ribbonplan.pipeline import mark_failed
 from ribbonplan.planning.rrt import RRTSettings
 from ribbonplan.status import SOLVED
 
@@ -27,8 +29,8 @@ from .common import (
     planner_progress,
     quiet_argument,
     scenario_arguments,
-    write_verified,
 )
+from .report import print_plan_summary
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -68,9 +70,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Derive the single-channel scenario of the chosen method, plan it with the RRT in the
-    chosen order, write both (``DIR/<name>-single.yaml`` and ``.json``, ``-garg`` for
-    ``garg``); exit 4 when a channel is not solved. A derived scenario that does not load (a
-    ``garg`` group that does not fit the implant) is an input error naming the field."""
+    chosen order, verify the plan, then write both (``DIR/<name>-single.yaml`` and ``.json``,
+    ``-garg`` for ``garg``) together; exit 4 when a channel is not solved. A derived scenario
+    that does not load (a ``garg`` group that does not fit the implant) is an input error
+    naming the field, and nothing is written."""
     problem = load_problem(args)
     checks.positive(args.time_limit, "--time-limit", "s")
     check_output(args, problem, args.out, folder=True, writes=baseline_names(problem, args.method))
@@ -92,7 +95,9 @@ def run(args: argparse.Namespace) -> int:
             ) from error
         except ValueError as error:
             raise InputError("options", str(error)) from error
-    plan = write_verified(run.problem, run.plan, run.plan_path, console)
+    plan = mark_failed(run.problem, run.plan)
+    write_baseline(run, plan)
+    print_plan_summary(plan, console)
     solved = sum(ribbon.status == SOLVED for ribbon in plan.ribbons)
     console.print(
         f"RRT {run.rrt.time:.2f} s: {solved} of {len(plan.ribbons)} channels solved; "

@@ -1,6 +1,7 @@
 """What several commands share: exit codes, the SCENARIO/PLAN arguments, reading a plan that
-belongs to the scenario, checking output paths and number options, the planners' console and
-progress display, and writing a verified plan."""
+belongs to the scenario, every input of a command and the check of its output paths against
+them, number options, the planners' console and progress display, and writing a plan with its
+summary."""
 
 from __future__ import annotations
 
@@ -293,16 +294,6 @@ def planner_progress(console: Console, enabled: bool):
                 bar.add_task("optimizing", info="")
 
         yield update, on_stage
-
-
-def write_verified(problem: Problem, plan: Plan, path: Path | str, console: Console) -> Plan:
-    """Verify ``plan`` (:func:`ribbonplan.pipeline.mark_failed`), then
-    :func:`write_and_summarise` it; the plan as written."""
-    from ribbonplan.pipeline import mark_failed
-
-    plan = mark_failed(problem, plan)
-    write_and_summarise(plan, path, console)
-    return plan
 
 
 def write_and_summarise(plan: Plan, path: Path | str, console: Console) -> None:

@@ -28,8 +28,9 @@ and its plan unchanged; for ``ribbonplan`` its dwell points are the original rib
 Library use, as the ``ribbonplan baseline SCENARIO --out DIR`` command does it::
 
     problem = load_scenario("implant-fig8")
-    run = run_baseline(problem, out_dir, order="farthest", seed=0, method="garg")
-    plan = run.plan                      # verify it, then write_plan(plan, run.plan_path)
+    run = run_baseline(problem, out_dir, order="farthest", seed=0, method="garg")  # writes nothing
+    plan = mark_failed(run.problem, run.plan)  # verified
+    write_baseline(run, plan)            # DIR/<name>-garg.yaml and .json, all or nothing
 
 or step by step: :func:`derive_single_channel` (the scenario document),
 :func:`write_single_channel_scenario` (``DIR/<name>-single.yaml``), ``load_scenario`` on it,
@@ -51,8 +52,9 @@ import numpy as np
 import yaml
 
 from ribbonplan.geometry.ribbon import RibbonSpec
-from ribbonplan.io.files import write_atomically
-from ribbonplan.io.scenario import load_scenario, mesh_folder
+from ribbonplan.io.files import staged_directory, write_atomically
+from ribbonplan.io.plan import write_plan
+from ribbonplan.io.scenario import load_scenario_text, mesh_folder
 from ribbonplan.planning.rrt import Progress, RRTResult, RRTSettings, plan_rrt
 from ribbonplan.plans import Plan
 from ribbonplan.problem import Problem
@@ -71,6 +73,8 @@ __all__ = [
     "garg_settings",
     "plan_baseline",
     "run_baseline",
+    "single_channel_text",
+    "write_baseline",
     "write_single_channel_scenario",
 ]
 
@@ -110,11 +114,14 @@ class BaselineRun:
     """Everything :func:`run_baseline` produced.
 
     Attributes:
-        scenario_path: the derived scenario file, ``DIR/<name>-single.yaml`` (written).
+        scenario_path: where the derived scenario belongs, ``DIR/<name>-single.yaml`` (not
+            written: :func:`write_baseline` writes it).
         plan_path: where its plan belongs, ``DIR/<name>-single.json`` (not written).
-        problem: the derived scenario, loaded back from ``scenario_path``.
+        problem: the derived scenario, loaded from ``scenario_text`` as from
+            ``scenario_path``.
         rrt: the RRT's results.
         plan: the plan of ``problem``.
+        scenario_text: the derived scenario file's text (YAML).
     """
 
     scenario_path: Path
@@ -122,6 +129,7 @@ class BaselineRun:
     problem: Problem
     rrt: RRTResult
     plan: Plan
+    scenario_text: str
 
 
 def garg_settings(**options: Any) -> RRTSettings:
@@ -313,9 +321,24 @@ def write_single_channel_scenario(
         ValueError: as :func:`derive_single_channel`.
     """
     path, _ = baseline_paths(problem, out_dir, method)
-    document = derive_single_channel(problem, path.parent.resolve(), margin, method)
-    text = yaml.safe_dump(document, sort_keys=False, default_flow_style=None, width=100)
+    text = single_channel_text(problem, out_dir, margin, method)
     return write_atomically(path, lambda temporary: temporary.write_text(text, "utf-8"))
+
+
+def single_channel_text(
+    problem: Problem,
+    out_dir: str | Path,
+    margin: float = SINGLE_CHANNEL_MARGIN,
+    method: str = "ribbonplan",
+) -> str:
+    """The YAML text of the single-channel scenario of ``problem``
+    (:func:`derive_single_channel`) as a file in ``out_dir``: mesh paths relative to it.
+
+    Raises:
+        ValueError: as :func:`derive_single_channel`.
+    """
+    document = derive_single_channel(problem, Path(out_dir).resolve(), margin, method)
+    return yaml.safe_dump(document, sort_keys=False, default_flow_style=None, width=100)
 
 
 def plan_baseline(
@@ -367,11 +390,10 @@ def run_baseline(
     margin: float = SINGLE_CHANNEL_MARGIN,
     method: str = "ribbonplan",
 ) -> BaselineRun:
-    """Derive and write the single-channel scenario of ``problem`` into ``out_dir``
-    (:func:`write_single_channel_scenario`, with ``margin`` and ``method``), load it back and
-    plan it (:func:`plan_baseline`, with the other arguments); the plan is returned, not
-    written (verify it, then write it to ``plan_path`` with
-    :func:`~ribbonplan.io.plan.write_plan`).
+    """Derive the single-channel scenario of ``problem`` as a file in ``out_dir``
+    (:func:`single_channel_text`, with ``margin`` and ``method``), load it as that file would
+    load and plan it (:func:`plan_baseline`, with the other arguments). Nothing is written:
+    verify the plan, then :func:`write_baseline` writes the scenario and the plan together.
 
     Raises:
         ValueError: as :func:`derive_single_channel` and :func:`plan_baseline`.
@@ -380,7 +402,21 @@ def run_baseline(
             not fit); for ``ribbonplan`` it loads whenever the original does.
     """
     scenario_path, plan_path = baseline_paths(problem, out_dir, method)
-    write_single_channel_scenario(problem, out_dir, margin, method)
-    single = load_scenario(scenario_path)
+    text = single_channel_text(problem, out_dir, margin, method)
+    single = load_scenario_text(text, scenario_path)
     planned = plan_baseline(single, order, seed, time_limit, progress, max_iterations, method)
-    return BaselineRun(scenario_path, plan_path, single, planned.rrt, planned.plan)
+    return BaselineRun(scenario_path, plan_path, single, planned.rrt, planned.plan, text)
+
+
+def write_baseline(run: BaselineRun, plan: Plan | None = None) -> tuple[Path, Path]:
+    """Write the derived scenario of ``run`` and ``plan`` (by default ``run.plan``; give the
+    verified one) to ``run.scenario_path`` and ``run.plan_path``, all or nothing (staged in
+    a temporary folder and moved in together); the two paths.
+
+    Raises:
+        OutputError: naming the folder when it cannot be written.
+    """
+    with staged_directory(run.scenario_path.parent) as staging:
+        (staging / run.scenario_path.name).write_text(run.scenario_text, "utf-8")
+        write_plan(run.plan if plan is None else plan, staging / run.plan_path.name)
+    return run.scenario_path, run.plan_path

@@ -17,7 +17,7 @@ import numpy as np
 import trimesh
 from pydantic import ValidationError
 
-from ribbonplan.errors import ScenarioError
+from ribbonplan.errors import ScenarioError, WorkLimitError
 from ribbonplan.geometry.collision import (
     ConvexPieces,
     boundary_clearance,
@@ -29,8 +29,9 @@ from ribbonplan.geometry.ribbon import RibbonSpec, dwell_vertices
 from ribbonplan.geometry.shapes import build_shape, union_meshes
 from ribbonplan.io.builtin import builtin_path, builtin_scenarios
 from ribbonplan.kinematics import pose_from_frame
+from ribbonplan.limits import MAX_TEXT_BYTES
 from ribbonplan.problem import Problem
-from ribbonplan.reading import read_data
+from ribbonplan.reading import check_values, parse_text, read_data
 from ribbonplan.schema import Scenario
 from ribbonplan.tolerances import ENTRY_ON_BOUNDARY_TOLERANCE, verifier_floor
 
@@ -60,7 +61,34 @@ def read_scenario_file(path: Path) -> dict[str, Any]:
     """Parse a YAML or JSON scenario file into plain data through the guarded read path
     (:func:`ribbonplan.reading.read_data`: size, encoding, nesting, finite numbers of sane
     magnitude); no validation of the fields."""
-    data = read_data(path, ScenarioError)
+    return _mapping(read_data(path, ScenarioError), path)
+
+
+def load_scenario_text(text: str, path: str | Path) -> Problem:
+    """Load the YAML scenario ``text`` that is to be written to ``path`` (which is not read
+    and need not exist yet) as :func:`load_scenario` would load that file: the same checks,
+    relative mesh paths from ``path``'s folder, ``path`` as the problem's source. So a command
+    can check a scenario it derives before it writes anything.
+
+    Raises:
+        ScenarioError: naming the field and the problem (not the file: it is not written).
+        WorkLimitError: the text is longer than a scenario file may be.
+    """
+    path = Path(path)
+    size = len(text.encode("utf-8"))
+    if size > MAX_TEXT_BYTES:
+        raise WorkLimitError(
+            "ribbons",
+            f"the scenario would be {size} bytes, more than the {MAX_TEXT_BYTES} bytes a "
+            "scenario file may have",
+        )
+    data = parse_text(text, "yaml", ScenarioError, str(path))
+    check_values(data, ScenarioError, str(path))
+    return build_problem(parse_scenario(_mapping(data, path)), path)
+
+
+def _mapping(data: Any, path: Path) -> dict[str, Any]:
+    """``data`` when it is a mapping (of scenario fields), else a :class:`ScenarioError`."""
     if not isinstance(data, dict):
         raise ScenarioError("", "must hold a mapping of scenario fields", str(path))
     return data
