@@ -12,8 +12,13 @@ import pytest
 import trimesh
 import yaml
 
-from ribbonplan.errors import ScenarioError
-from ribbonplan.io.scenario import builtin_scenarios, load_scenario, resolve_scenario_path
+from ribbonplan.errors import ScenarioError, WorkLimitError
+from ribbonplan.io.scenario import (
+    builtin_scenarios,
+    load_scenario,
+    load_scenario_text,
+    resolve_scenario_path,
+)
 
 SHARED_SCENARIOS = Path(__file__).resolve().parents[2] / "shared" / "scenarios"
 PAPER_SCENARIOS = [
@@ -293,3 +298,20 @@ def test_entry_surface_distance_is_exact_below_its_reach(name):
         found = entry.surface_distance(mesh, points, reach)
         near = exact < reach
         assert np.allclose(found[near], exact[near], atol=1e-9) and np.all(found[~near] >= reach)
+
+
+def test_scenario_text_loads_as_its_file_would(tmp_path, monkeypatch):
+    text = resolve_scenario_path("no-obstacle").read_text()
+    path = tmp_path / "not-yet" / "s.yaml"
+    problem = load_scenario_text(text, path)
+    assert problem.source == path and not path.parent.exists()
+    path.parent.mkdir()
+    path.write_text(text)
+    assert load_scenario(path).scenario == problem.scenario
+    with pytest.raises(ScenarioError, match=r"^ribbons\[0\] \(r1\)\.channels: must be greater"):
+        load_scenario_text(text.replace("channels: 3", "channels: 0"), path)
+    with pytest.raises(ScenarioError, match=r"^clearance: holds a non-finite"):
+        load_scenario_text(text.replace("clearance: 0.5", "clearance: .inf"), path)
+    monkeypatch.setattr("ribbonplan.io.scenario.MAX_TEXT_BYTES", 100)
+    with pytest.raises(WorkLimitError, match=r"^ribbons: the scenario would be \d+ bytes, more "):
+        load_scenario_text(text, path)

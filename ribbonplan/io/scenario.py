@@ -61,7 +61,7 @@ def read_scenario_file(path: Path) -> dict[str, Any]:
     """Parse a YAML or JSON scenario file into plain data through the guarded read path
     (:func:`ribbonplan.reading.read_data`: size, encoding, nesting, finite numbers of sane
     magnitude); no validation of the fields."""
-    return _mapping(read_data(path, ScenarioError), path)
+    return _mapping(read_data(path, ScenarioError), str(path))
 
 
 def load_scenario_text(text: str, path: str | Path) -> Problem:
@@ -82,15 +82,16 @@ def load_scenario_text(text: str, path: str | Path) -> Problem:
             f"the scenario would be {size} bytes, more than the {MAX_TEXT_BYTES} bytes a "
             "scenario file may have",
         )
-    data = parse_text(text, "yaml", ScenarioError, str(path))
-    check_values(data, ScenarioError, str(path))
-    return build_problem(parse_scenario(_mapping(data, path)), path)
+    data = parse_text(text, "yaml", ScenarioError, "")
+    check_values(data, ScenarioError)
+    return build_problem(parse_scenario(_mapping(data, None)), path)
 
 
-def _mapping(data: Any, path: Path) -> dict[str, Any]:
-    """``data`` when it is a mapping (of scenario fields), else a :class:`ScenarioError`."""
+def _mapping(data: Any, name: str | None) -> dict[str, Any]:
+    """``data`` when it is a mapping (of scenario fields), else a :class:`ScenarioError`
+    naming the file ``name``."""
     if not isinstance(data, dict):
-        raise ScenarioError("", "must hold a mapping of scenario fields", str(path))
+        raise ScenarioError("", "must hold a mapping of scenario fields", name)
     return data
 
 
