@@ -415,8 +415,10 @@ def test_the_source_reference_is_the_calibration_never_the_export(coarse, tmp_pa
 def test_without_dwells_no_dose_and_no_weights(tmp_path):
     problem, plan = small_problem(tmp_path)
     options = DicomOptions(voxel=1 / 0.6, air_kerma=40700.123456789)  # DS of 16 characters
+    (tmp_path / "out").mkdir()
+    (tmp_path / "out" / "rtdose.dcm").write_bytes(b"an earlier run's dose")
     report = export_dicom(problem, plan, tmp_path / "out", options=options)
-    assert not report.dose and not (tmp_path / "out" / "rtdose.dcm").exists()
+    assert not report.dose and not (tmp_path / "out" / "rtdose.dcm").exists()  # not left stale
     rtstruct = pydicom.dcmread(tmp_path / "out" / "rtstruct.dcm")
     rois = {
         r.ROIName: o.RTROIInterpretedType

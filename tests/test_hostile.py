@@ -239,6 +239,19 @@ def test_staging_folder_kind_clash_moves_nothing(tmp_path):
     assert sorted(p.name for p in out.iterdir()) == ["b"]
 
 
+def test_an_owned_entry_not_written_again_is_removed(tmp_path):
+    out = tmp_path / "out"
+    with staged_directory(out, owned=["a", "b", "c/"]) as staging:
+        for name in ("a", "b"):
+            (staging / name).write_text("first")
+        (staging / "c").mkdir()
+    (out / "mine.txt").write_text("keep")
+    with staged_directory(out, owned=["a", "b", "c/"]) as staging:
+        (staging / "a").write_text("second")  # b and c/ are an earlier run's: not mixed in
+    assert sorted(p.name for p in out.iterdir()) == ["a", "mine.txt"]
+    assert (out / "a").read_text() == "second"
+
+
 def test_stale_staging_of_a_killed_run_is_removed(tmp_path):
     out = tmp_path / "out"
     out.mkdir()

@@ -52,7 +52,7 @@ def write_dose_folder(
 
     grid = plan_dose_grid(problem, dwells, ISODOSE_SPACING)
     names = ["dwells.json", "dose.json", "dvh.png", "view.html"] + (["dose.nrrd"] if nrrd else [])
-    with staged_directory(Path(out_dir)) as staging:
+    with staged_directory(Path(out_dir), owned=OUTPUT_NAMES) as staging:
         write_dwell_plan(dwells, staging / "dwells.json")
         text = json.dumps(document, indent=1)
         (staging / "dose.json").write_text(text + "\n", encoding="utf-8")

@@ -58,11 +58,14 @@ def write_atomically(target: Path, write: Callable[[Path], object]) -> Path:
 
 
 @contextmanager
-def staged_directory(target: Path) -> Iterator[Path]:
+def staged_directory(target: Path, owned: Iterable[str] = ()) -> Iterator[Path]:
     """Yield a fresh temporary folder (inside ``target`` when it exists, else beside it);
     when the block ends without an error, move its entries into ``target`` (created if
-    missing) under an exclusive lock on ``target``, replacing entries of the same name. On an
-    error the temporary folder is removed and ``target`` is left as it was.
+    missing) under an exclusive lock on ``target``, replacing entries of the same name, and
+    remove the entries named in ``owned`` (those the output may write, a trailing ``/`` for a
+    folder) that this run did not write, so that the folder never mixes two runs (an earlier
+    ``rtdose.dcm`` beside a new plan). On an error the temporary folder is removed and
+    ``target`` is left as it was.
 
     Raises:
         OutputError: ``target`` is a file; an entry would replace a folder by a file or a file
@@ -85,6 +88,9 @@ def staged_directory(target: Path) -> Iterator[Path]:
                 _check_kind(target / entry.name, entry.is_dir(), str(target))
             for entry in entries:
                 _move_in(entry, target / entry.name, staging)
+            written = {entry.name for entry in entries}
+            for name in {name.rstrip("/") for name in owned} - written:
+                _remove(target / name, staging)
 
 
 def check_output_path(
@@ -208,6 +214,15 @@ def _move_in(source: Path, destination: Path, staging: Path) -> None:
         retired = staging / f".old-{destination.name}"
         os.replace(destination, retired)
     os.replace(source, destination)
+
+
+def _remove(path: Path, staging: Path) -> None:
+    """Remove an earlier run's entry ``path`` (a folder by moving it into ``staging``, which
+    is removed with it)."""
+    if path.is_dir() and not path.is_symlink():
+        os.replace(path, staging / f".old-{path.name}")
+    elif path.exists() or path.is_symlink():
+        path.unlink()
 
 
 def _check_kept(source: Path, written: list[Path], replaced: list[Path], field: str) -> None:

@@ -271,7 +271,7 @@ def _dose(problem: Problem, dwells: DwellPlan, rtplan: Dataset, study: Study) ->
 
 def _write(datasets: dict[str, Dataset], target: Path) -> int:
     """Write every dataset under its name into ``target``, all or nothing; the bytes written."""
-    with staged_directory(target) as staging:
+    with staged_directory(target, owned=output_names(dose=True)) as staging:
         (staging / CT_DIR).mkdir()
         for name, ds in datasets.items():
             write_dataset(ds, staging / name)
