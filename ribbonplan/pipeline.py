@@ -1,12 +1,13 @@
 """The pipeline: RRT (stage 1) -> SQP (stage 2) -> dense verification -> failed ribbons marked.
 
 This is the one place where the stages are put together; the command line, the benchmarks
-and the package face (:mod:`ribbonplan`) call it. Every plan it returns has passed the
-verifier: a ribbon that does not (a planner bug, logged as an error) is marked ``failed``
-with the rule it breaks as its reason. The optimizer verifies the ribbons it returns
-(:attr:`~ribbonplan.planning.sqp.SQPResult.valid`); when they passed, the plan made of them
-is not verified a second time. Lengths are millimetres, angles radians, times
-seconds.
+and the package face (:mod:`ribbonplan`) call it. Each function imports what it uses when it
+is called, so that a command that only writes (``dose``, ``view``) loads no planner. Every
+plan it returns has passed the verifier: a ribbon that does not (a planner bug, logged as an
+error) is marked ``failed`` with the rule it breaks as its reason. The optimizer verifies the
+ribbons it returns (:attr:`~ribbonplan.planning.sqp.SQPResult.valid`); when they passed, the
+plan made of them is not verified a second time. Lengths are millimetres, angles radians,
+times seconds.
 """
 
 from __future__ import annotations
@@ -18,8 +19,6 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from ribbonplan.errors import InputError, RibbonplanError
-from ribbonplan.planning.rrt import Progress, RRTResult, RRTSettings, plan_rrt
-from ribbonplan.planning.sqp import SQPResult, SQPSettings, optimize
 from ribbonplan.plans import Plan
 from ribbonplan.problem import Problem
 from ribbonplan.status import FAILED
@@ -31,6 +30,8 @@ if TYPE_CHECKING:
     from ribbonplan.evaluation.dose import DoseOptions, DoseResult
     from ribbonplan.exporters import ExportOptions, ExportReport
     from ribbonplan.exporters.dicom import DicomOptions, DicomReport
+    from ribbonplan.planning.rrt import Progress, RRTResult, RRTSettings
+    from ribbonplan.planning.sqp import SQPResult, SQPSettings
 
 __all__ = [
     "INITS",
@@ -45,6 +46,7 @@ __all__ = [
     "plan",
     "run",
     "verify",
+    "view",
 ]
 
 log = logging.getLogger(__name__)
@@ -119,6 +121,9 @@ def run(
     Raises:
         ValueError: ``stage`` or ``init`` is unknown.
     """
+    from ribbonplan.planning.rrt import RRTSettings, plan_rrt
+    from ribbonplan.planning.sqp import SQPSettings, optimize
+
     if stage not in STAGES or init not in INITS:
         raise ValueError(f"stage must be one of {STAGES} and init one of {INITS}")
     if not problem.ribbons:
@@ -158,6 +163,8 @@ def plan(
     included); see :func:`run` for progress reports, straight-line starts and the stages'
     results. Lengths in the plan are millimetres, angles radians.
     """
+    from ribbonplan.planning.rrt import RRTSettings
+
     return run(problem, stage=stage, rrt=rrt or RRTSettings(seed=seed), sqp=sqp).plan
 
 
@@ -277,6 +284,49 @@ def export_dicom(
     if not report.valid:
         raise InvalidPlanError(report)
     return write_study(problem, plan, out_dir, dwells, options)
+
+
+def view(
+    problem: Problem,
+    plan: Plan,
+    *,
+    html: str | Path | None = None,
+    png: str | Path | None = None,
+    dwells: DwellPlan | None = None,
+) -> list[Path]:
+    """Write the viewer outputs of ``plan`` (not verified; unsolved ribbons are left out):
+    the interactive page ``html`` and the picture ``png``, each when given, each written
+    atomically; with ``dwells``, the page also shows their isodose surfaces at 100 % and
+    150 % of their prescription. The paths written.
+
+    Raises:
+        InputError: ``dwells`` are not of this scenario and these channels (field
+            ``dwells``).
+    """
+    from ribbonplan.dose.dwells import check_dwells
+    from ribbonplan.dose.grid import plan_dose_grid
+    from ribbonplan.exporters.view import ISODOSE_SPACING, IsodoseView, ribbon_views, write_html
+    from ribbonplan.io.files import write_atomically
+
+    views = ribbon_views(problem, plan)
+    isodose = None
+    if dwells is not None:
+        check_dwells(problem, [c for one in views for c in one.channels], dwells)
+        isodose = IsodoseView(plan_dose_grid(problem, dwells, ISODOSE_SPACING), dwells.prescription)
+    written = []
+    if html is not None:
+        written.append(
+            write_atomically(
+                Path(html), lambda path: write_html(problem, plan, path, views, isodose)
+            )
+        )
+    if png is not None:
+        from ribbonplan.exporters.picture import write_png
+
+        written.append(
+            write_atomically(Path(png), lambda path: write_png(problem, plan, path, views))
+        )
+    return written
 
 
 def mark_failed(problem: Problem, plan: Plan) -> Plan:

@@ -7,19 +7,9 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from ribbonplan.dose.dwells import check_dwells, read_dwell_plan
-from ribbonplan.dose.grid import plan_dose_grid
+from ribbonplan.dose.dwells import read_dwell_plan
 from ribbonplan.errors import OutputError
-from ribbonplan.exporters.picture import write_png
-from ribbonplan.exporters.view import (
-    ISODOSE_SPACING,
-    IsodoseView,
-    RibbonView,
-    ribbon_views,
-    write_html,
-)
-from ribbonplan.io.files import write_atomically
-from ribbonplan.problem import Problem
+from ribbonplan.pipeline import view
 
 from .common import EXIT_OK, check_output, flags_of, load_plan, load_problem, scenario_arguments
 
@@ -58,25 +48,8 @@ def run(args: argparse.Namespace) -> int:
             check_output(args, problem, path, option)
     if html is not None and png is not None and Path(html).resolve() == Path(png).resolve():
         raise OutputError("--png", f"{png!r} is also the --html file")
-    views = ribbon_views(problem, plan)
-    isodose = None if args.dwells is None else _isodose(problem, views, args.dwells)
-    written = []
-    if html is not None:
-        written.append(
-            write_atomically(Path(html), lambda p: write_html(problem, plan, p, views, isodose))
-        )
-    if png is not None:
-        written.append(write_atomically(Path(png), lambda p: write_png(problem, plan, p, views)))
+    dwells = None if args.dwells is None else read_dwell_plan(args.dwells)
+    written = view(problem, plan, html=html, png=png, dwells=dwells)
     for path in written:
         print(f"wrote {path}")
     return EXIT_OK
-
-
-def _isodose(problem: Problem, views: list[RibbonView], path: Path) -> IsodoseView:
-    """The dose of the dwells in ``path`` on the viewer's grid; an :class:`InputError` naming
-    ``--dwells`` unless they belong to this scenario and the channels of ``views``
-    (:func:`ribbonplan.dose.dwells.check_dwells`)."""
-    dwells = read_dwell_plan(path)
-    check_dwells(problem, [c for view in views for c in view.channels], dwells)
-    grid = plan_dose_grid(problem, dwells, ISODOSE_SPACING)
-    return IsodoseView(grid, dwells.prescription)
