@@ -7,6 +7,13 @@ where known the file it is in, and the problem, so the command line can print it
 from __future__ import annotations
 
 
+def printable(text: str) -> str:
+    """``text`` with each control or other unprintable character (line breaks, a terminal's
+    escape sequences) shown as its Python escape (``\\n``, ``\\x1b``), so that a message naming
+    a name from an input file prints as one line and runs nothing on the terminal."""
+    return "".join(char if char.isprintable() else repr(char)[1:-1] for char in text)
+
+
 class RibbonplanError(Exception):
     """Base class of every error that is the user's input, not a bug."""
 

@@ -7,10 +7,10 @@ far inside them.
 
 The *work limits* bound what an input may ask a command to allocate, estimated before it is
 allocated: the verifier's cross-sections (``verify``, ``export``), the grid points of the
-tumours' grid (``coverage``, ``dose``) and of the dose grid (``dose --nrrd``), and the
-candidate dwells (``dose``). Past one, the command refuses in one line naming the option that
-changes it (:func:`check_work`); :func:`set_work_limits` raises or lowers them (the command
-line's options of the same names).
+tumours' grid (``coverage``, ``dose``) and of the dose grid (``dose --nrrd``), the
+candidate dwells (``dose``) and the points of a ``tg43`` CSV. Past one, the command refuses
+in one line naming the option that changes it (:func:`check_work`); :func:`set_work_limits`
+raises or lowers them (the command line's options of the same names).
 """
 
 from __future__ import annotations
@@ -35,6 +35,11 @@ MAX_MAGNITUDE = 1e6
 #: run in float32 (about 1e-5 mm at 100 mm from the origin), so much narrower tubes
 #: degenerate; no catheter or printer comes near it.
 MIN_LUMEN = 0.1
+#: Smallest size of a scenario's solids (box sides, cylinder radius and height, sphere radius),
+#: of its entry region (disk radius, rectangle sides) and of its channels (pitch, thickness),
+#: mm: 0.01 mm, far below any printer or CT and far above the float32 rounding of the booleans
+#: (about 1e-5 mm), where a thinner solid degenerates (no volume, no centre).
+MIN_SIZE = 0.01
 
 
 @dataclass(frozen=True)
@@ -49,11 +54,14 @@ class WorkLimits:
             of the dose grid (about 50 bytes each; 2 x 10^7 is a 0.1 mm grid over a 27 mm cube).
         dwells: most candidate dwells of ``dose`` in one channel (``step``; 2 x 10^4, a
             2.5 mm step along 50 m).
+        tg43_points: most points (lines after the header) of a ``tg43`` CSV (at the limit of
+            10^6, about 5 s and 0.5 GB in all; 16 million lines took 88 s and 5.8 GB).
     """
 
     sweep_samples: int = 10**5
     grid_points: int = 2 * 10**7
     dwells: int = 20000
+    tg43_points: int = 10**6
 
 
 _current = WorkLimits()
@@ -89,8 +97,19 @@ def check_work(name: str, count: float, field: str, what: str, smaller: str) -> 
     """
     limit = getattr(_current, name)
     if count > limit:
+        shown, most = _distinct(count, limit)
         raise WorkLimitError(
             field,
-            f"needs about {count:.3g} {what}, more than the limit {limit:.3g}; ask for less "
+            f"needs about {shown} {what}, more than the limit {most}; ask for less "
             f"({smaller}) or raise the work limit {name}",
         )
+
+
+def _distinct(count: float, limit: float) -> tuple[str, str]:
+    """``count`` and ``limit`` to 3 significant digits, or to as many more as make them
+    differ (100001 against 100000, not 1e+05 against 1e+05)."""
+    for digits in range(3, 18):
+        shown, most = f"{count:.{digits}g}", f"{limit:.{digits}g}"
+        if shown != most:
+            break
+    return shown, most

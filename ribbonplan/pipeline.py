@@ -227,8 +227,9 @@ def export(
         InvalidPlanError: the plan breaks a rule; nothing is written.
         ThinWallError: a wall would be thinner than ``min_wall``; nothing is written.
     """
-    from ribbonplan.exporters import export_plan
+    from ribbonplan.exporters import check_export, export_plan
 
+    check_export(problem, printing or problem.scenario.printing, transfer_tube)  # before verifying
     report = verify_plan(problem, plan)
     if not report.valid:
         raise InvalidPlanError(report)
@@ -254,8 +255,11 @@ def export_dicom(
         InvalidPlanError: the plan breaks a rule; nothing is written.
         InputError: an option is unusable or ``dwells`` is not of this scenario and plan.
     """
+    from ribbonplan.exporters.dicom import DicomOptions, check_names, check_options
     from ribbonplan.exporters.dicom import export_dicom as write_study
 
+    check_options(options or DicomOptions())  # before the plan is verified
+    check_names(problem)
     report = verify_plan(problem, plan)
     if not report.valid:
         raise InvalidPlanError(report)

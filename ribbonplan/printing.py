@@ -31,7 +31,7 @@ def profile_with(
 
     Raises:
         ValueError: a value is not a positive finite length, or the lumen is narrower than
-            the catheter.
+            the catheter (naming the catheter when only it is given, else the lumen).
     """
     changes = {"catheter": catheter, "lumen": lumen, "min_wall": min_wall}
     values = {**profile.model_dump(), **{k: v for k, v in changes.items() if v is not None}}
@@ -39,7 +39,8 @@ def profile_with(
         return Printing(**values)
     except ValidationError as error:
         first = error.errors()[0]
-        where = ".".join(str(part) for part in first["loc"]) or "lumen"
+        blamed = "catheter" if catheter is not None and lumen is None else "lumen"
+        where = ".".join(str(part) for part in first["loc"]) or blamed
         message = first["msg"].removeprefix("Value error, ").replace("Input should be", "must be")
         if first["loc"]:  # a bound on one value, else the catheter-lumen check
             message = f"{message} mm, got {first['input']!r}"

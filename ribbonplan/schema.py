@@ -13,9 +13,16 @@ import math
 from typing import Annotated, Literal
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
+from pydantic import (
+    AfterValidator,
+    BaseModel,
+    ConfigDict,
+    Field,
+    field_validator,
+    model_validator,
+)
 
-from ribbonplan.limits import MIN_LUMEN
+from ribbonplan.limits import MIN_LUMEN, MIN_SIZE
 from ribbonplan.tolerances import PERPENDICULAR_TOLERANCE
 
 #: A number written as a number: strings such as ``"0.5"`` and booleans are refused.
@@ -23,6 +30,26 @@ Number = Annotated[float, Field(strict=True)]
 Vec3 = tuple[Number, Number, Number]
 Positive = Annotated[float, Field(gt=0, strict=True)]
 NonNegative = Annotated[float, Field(ge=0, strict=True)]
+#: A size of a solid, an entry region or a channel (mm): at least
+#: :data:`~ribbonplan.limits.MIN_SIZE`.
+Size = Annotated[float, Field(ge=MIN_SIZE, strict=True)]
+
+
+def _printable_name(name: str) -> str:
+    """``name`` unless it has a control or other unprintable character (a terminal would run
+    an escape sequence, a line break would split a line of output)."""
+    bad = next((char for char in name if not char.isprintable()), None)
+    if bad is not None:
+        raise ValueError(
+            f"has the control or unprintable character {bad!r} (names are printed; give "
+            "printable characters only)"
+        )
+    return name
+
+
+#: A name (of the scenario, a ribbon, an organ, a source): at least one character, all of
+#: them printable (no control character).
+Name = Annotated[str, Field(min_length=1), AfterValidator(_printable_name)]
 
 
 class Strict(BaseModel):
@@ -46,7 +73,7 @@ class BoxShape(Strict):
     box axes in world coordinates (identity if absent)."""
 
     center: Vec3
-    size: tuple[Positive, Positive, Positive]
+    size: tuple[Size, Size, Size]
     rotation: tuple[Vec3, Vec3, Vec3] | None = None
 
     @field_validator("rotation")
@@ -67,8 +94,8 @@ class CylinderShape(Strict):
 
     center: Vec3
     axis: Vec3
-    radius: Positive
-    height: Positive
+    radius: Size
+    height: Size
 
     _nonzero_axis = field_validator("axis")(_require_nonzero)
 
@@ -77,7 +104,7 @@ class SphereShape(Strict):
     """Solid ball."""
 
     center: Vec3
-    radius: Positive
+    radius: Size
 
 
 class MeshShape(Strict):
@@ -126,7 +153,7 @@ class DiskEntry(ExitAngle):
 
     center: Vec3
     normal: Vec3
-    radius: Positive
+    radius: Size
 
     _nonzero_normal = field_validator("normal")(_require_nonzero)
 
@@ -138,7 +165,7 @@ class RectangleEntry(ExitAngle):
     center: Vec3
     normal: Vec3
     u: Vec3
-    size: tuple[Positive, Positive]
+    size: tuple[Size, Size]
 
     _nonzero = field_validator("normal", "u")(_require_nonzero)
 
@@ -168,8 +195,8 @@ class Entry(Strict):
 class Channel(Strict):
     """Channel pitch (width along the binormal) and ribbon thickness (along the normal), mm."""
 
-    pitch: Positive
-    thickness: Positive
+    pitch: Size
+    thickness: Size
 
 
 class Limits(Strict):
@@ -235,7 +262,7 @@ class StartPose(Strict):
 class Ribbon(Strict):
     """One ribbon: its name, channel count, start pose and dwell-segment length (mm)."""
 
-    name: str = Field(min_length=1)
+    name: Name
     channels: Annotated[int, Field(ge=1, strict=True)]
     start: StartPose
     dwell_length: NonNegative = 0.0
@@ -245,7 +272,7 @@ class Organ(Strict):
     """An organ at risk: a named shape (usually outside the implant) whose dose is reported,
     with an optional limit (Gy) on D2cc, the least dose of its hottest 2 cm^3."""
 
-    name: str = Field(min_length=1)
+    name: Name
     shape: Shape
     d2cc: Positive | None = None
 
@@ -268,7 +295,7 @@ class Design(Strict):
     ] = (1, 6)
     dwell_length: Positive | tuple[Positive, Positive] = 15.0
     prescription: Positive = 7.0
-    source: str = Field(default="vs2000", min_length=1)
+    source: Name = "vs2000"
     air_kerma: Positive = 40700.0
 
     @model_validator(mode="after")
@@ -294,7 +321,7 @@ class Scenario(Strict):
     and a design block for ``ribbonplan design`` to place them."""
 
     format: Literal["ribbonplan/scenario-1"]
-    name: str = Field(min_length=1)
+    name: Name
     note: str | None = None
     units: Literal["mm"]
     implant: Shape
@@ -331,6 +358,19 @@ class Scenario(Strict):
                 raise ValueError(f"ribbon name {ribbon.name!r} is used twice")
             seen.add(ribbon.name)
         return ribbons
+
+    @field_validator("organs")
+    @classmethod
+    def _unique_organs(cls, organs: list[Organ]) -> list[Organ]:
+        first: dict[str, int] = {}
+        for i, organ in enumerate(organs):
+            if organ.name in first:
+                raise ValueError(
+                    f"organs[{i}].name {organ.name!r} is the name of organs[{first[organ.name]}] "
+                    "too (each organ's dose is reported under its name)"
+                )
+            first[organ.name] = i
+        return organs
 
 
 def _cosine(a: Vec3, b: Vec3) -> float:

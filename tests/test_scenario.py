@@ -174,7 +174,7 @@ BAD_INPUTS = [
     (
         "negative size",
         lambda d: d["obstacles"][0]["box"].update(size=[34, -60, 4]),
-        ["obstacles[0].box.size", "must be greater than 0"],
+        ["obstacles[0].box.size", "must be greater than or equal to 0.01, got -60"],
     ),
     (
         "negative clearance",

@@ -320,8 +320,8 @@ def test_cli_round_trip(tmp_path):
         (None, "cannot read"),
         ("z_cm,x\n0,1\n", "missing column"),
         ("z_cm,y_cm\n0,abc\n", "line 2: y_cm: not a number"),
-        ("z_cm,y_cm\n1,2\nnan,1\n", "line 3: z_cm: must be finite"),
-        ("z_cm,y_cm\n1\n", "line 2: y_cm: not a number"),
+        ("z_cm,y_cm\n1,2\nnan,1\n", "line 3: z_cm: not a number: 'nan'"),
+        ("z_cm,y_cm\n1\n", "line 2: has 1 fields, the header 2"),
         ("z_cm,y_cm\n", "no points"),
     ],
 )

@@ -36,7 +36,7 @@ from collections.abc import Sequence
 from importlib import import_module
 
 from ribbonplan import __version__
-from ribbonplan.errors import InputError, RibbonplanError
+from ribbonplan.errors import InputError, RibbonplanError, printable
 from ribbonplan.io.builtin import builtin_scenarios
 from ribbonplan.limits import WorkLimits, set_work_limits, work_limits
 
@@ -110,11 +110,6 @@ def _set_work_limits(args: argparse.Namespace) -> None:
     set_work_limits(**given)
 
 
-def one_line(text: str) -> str:
-    """``text`` on one line: line breaks (from names in input files) shown as ``\\n``."""
-    return text.replace("\r", "\\r").replace("\n", "\\n")
-
-
 def _with_flag(error: RibbonplanError, flags: dict[str, str]) -> RibbonplanError:
     """``error`` naming options where it names library parameters: its field when ``flags``
     holds it, and its words as :func:`~.common.with_options` puts them."""
@@ -139,7 +134,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return args.run(args)
     except RibbonplanError as error:
         shown = _with_flag(error, args.flags)
-        print(f"ribbonplan {args.command}: error: {one_line(str(shown))}", file=sys.stderr)
+        print(f"ribbonplan {args.command}: error: {printable(str(shown))}", file=sys.stderr)
         return getattr(error, "exit_code", EXIT_BAD_INPUT)
     finally:
         set_work_limits(**vars(before))

@@ -45,6 +45,8 @@ PARAMETER_FLAGS = {
     "min_v100": "--min-v100",
     "obstacles": "--obstacle",
     "organs": "--organ",
+    "patient_id": "--patient-id",
+    "patient_name": "--patient-name",
     "prescription": "--prescription",
     "scheduler": "--scheduler",
     "soft_organs": "--soft-organs",
@@ -65,6 +67,7 @@ WORK_LIMIT_FLAGS = {
     "sweep_samples": "--max-sweep-samples",
     "grid_points": "--max-grid-points",
     "dwells": "--max-dwells",
+    "tg43_points": "--max-tg43-points",
 }
 
 

@@ -14,7 +14,6 @@ from pathlib import Path
 from ribbonplan.dose.dwells import (
     DEFAULT_AIR_KERMA,
     DEFAULT_SOURCE,
-    check_source,
     read_dwell_plan,
 )
 from ribbonplan.errors import InputError
@@ -51,6 +50,8 @@ FLAGS = flags_of(
     "material_hu",
     "source_date",
     "machine",
+    "patient_id",
+    "patient_name",
     "lumen",
     "transfer_tube",
     "source",
@@ -171,7 +172,6 @@ def run(args: argparse.Namespace) -> int:
         source_date=args.source_date,
         machine=args.machine,
     )
-    check_source(options.source, options.air_kerma)  # before the plan is verified
     console = stdout_console()
     try:
         with naming_plan(args):

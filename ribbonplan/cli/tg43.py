@@ -4,20 +4,26 @@ one source at points given in along-away coordinates.
 The source sits at the origin with its axis along +z (tip towards +z). ``IN.csv`` has columns
 ``z_cm`` (along the axis) and ``y_cm`` (away from it), in cm; ``OUT.csv`` repeats them and adds
 ``dose_rate_cGy_per_h_per_U`` (cGy h^-1 per U of air-kerma strength), written atomically.
+``IN.csv`` is refused in one line when it has more lines than the work limit ``tg43_points``
+(``--max-tg43-points``), a column twice, a line of more or fewer fields than its header, or a
+value that is not a decimal number of magnitude at most 10^6 (:func:`read_along_away`).
 """
 
 from __future__ import annotations
 
 import argparse
 import csv
-import math
+import io
+import itertools
 from pathlib import Path
 
 import numpy as np
 
+from ribbonplan import checks
 from ribbonplan.dose import dose_rate, load_source
 from ribbonplan.errors import InputError
 from ribbonplan.io.files import check_output_path, write_atomically
+from ribbonplan.limits import check_work
 from ribbonplan.reading import read_text
 
 from .common import EXIT_OK, flags_of
@@ -68,37 +74,48 @@ def run(args: argparse.Namespace) -> int:
 
 
 def read_along_away(path: Path) -> tuple[list[tuple[str, str]], np.ndarray, np.ndarray]:
-    """The rows of ``path`` as given (z, y text) and z, y as (n,) arrays in cm;
-    :class:`InputError` naming the file, row and column of a missing or bad value."""
+    """The rows of ``path`` as given (z, y text) and z, y as (n,) arrays in cm; one
+    :class:`InputError` naming the file (and the line and column) for more lines than the
+    work limit ``tg43_points`` (counted before parsing), a header without ``z_cm`` and
+    ``y_cm`` or with a column twice, a line with more or fewer fields than the header, a
+    value that is not a decimal number within the readers' bound
+    (:func:`ribbonplan.checks.decimal`: ``1_0`` is refused, not read as 10; 10^7 cm is past
+    10^6)."""
     field = str(path)
     text = read_text(path)
-    reader = csv.DictReader(text.splitlines())
-    header = [name.strip() for name in reader.fieldnames or []]
+    count = text.count("\n") + text.count("\r") - text.count("\r\n")
+    count += bool(text) and not text.endswith(("\n", "\r"))  # the last line without a break
+    check_work("tg43_points", count - 1, field, "points (one a line)", "fewer lines")
+    reader = csv.reader(io.StringIO(text, newline=""))
+    header = [name.strip() for name in next(reader, [])]
+    _check_header(header, field)
+    rows = list(filter(None, reader))  # blank lines skipped
+    if not rows:
+        raise InputError(field, "no points (needs a header z_cm,y_cm and at least one row)")
+
+    def line(i: int) -> str:
+        """``field`` and the line of ``rows[i]`` (found again: only an error needs it)."""
+        again = csv.reader(io.StringIO(text, newline=""))
+        next(itertools.islice(filter(None, again), i + 1, None))
+        return f"{field}: line {again.line_num}"
+
+    uneven = next((i for i, row in enumerate(rows) if len(row) != len(header)), None)
+    if uneven is not None:
+        raise InputError(line(uneven), f"has {len(rows[uneven])} fields, the header {len(header)}")
+    texts, values = [], []
+    for name in COLUMNS:
+        at = header.index(name)
+        column = [row[at].strip() for row in rows]
+        values.append(checks.decimals(column, lambda i, n=name: f"{line(i)}: {n}", "cm"))
+        texts.append(column)
+    return list(zip(*texts, strict=True)), values[0], values[1]
+
+
+def _check_header(header: list[str], field: str) -> None:
+    """InputError naming ``field`` for a header without z_cm and y_cm or with a name twice."""
     missing = [name for name in COLUMNS if name not in header]
     if missing:
         raise InputError(field, f"missing column(s) {', '.join(missing)} (needs z_cm,y_cm)")
-    reader.fieldnames = header
-    rows, values = [], []
-    for number, row in enumerate(reader, start=2):
-        texts = tuple((row.get(name) or "").strip() for name in COLUMNS)
-        values.append(
-            [
-                _number(text, f"{field}: line {number}: {name}")
-                for text, name in zip(texts, COLUMNS, strict=True)
-            ]
-        )
-        rows.append(texts)
-    if not rows:
-        raise InputError(field, "no points (needs a header z_cm,y_cm and at least one row)")
-    array = np.array(values)
-    return rows, array[:, 0], array[:, 1]
-
-
-def _number(text: str, field: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise InputError(field, f"not a number: {text!r}") from None
-    if not math.isfinite(value):
-        raise InputError(field, f"must be finite, got {text!r}")
-    return value
+    twice = sorted({name for name in header if header.count(name) > 1})
+    if twice:
+        raise InputError(field, f"the header names {', '.join(twice)} twice")

@@ -20,6 +20,7 @@ from importlib.abc import Traversable
 import numpy as np
 import yaml
 
+from ribbonplan import checks
 from ribbonplan.errors import InputError
 
 
@@ -148,13 +149,8 @@ def _read_rows(path: Traversable, where: str) -> list[list[str]]:
 
 
 def _numbers(cells: list[str], where: str) -> np.ndarray:
-    try:
-        values = np.array([float(cell) for cell in cells])
-    except ValueError as error:
-        raise InputError(where, f"not a number: {error}") from None
-    if not np.all(np.isfinite(values)):
-        raise InputError(where, "values must be finite")
-    return values
+    """The numbers of ``cells``, each a finite decimal (:func:`ribbonplan.checks.decimal`)."""
+    return np.array([checks.decimal(cell, where) for cell in cells])
 
 
 def _axis(values: np.ndarray, where: str, low: float, high: float) -> np.ndarray:

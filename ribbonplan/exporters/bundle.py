@@ -48,6 +48,7 @@ from .picture import write_png
 from .slicer import write_markups
 from .stl import (
     check_lumen,
+    check_lumen_pitch,
     corner_radius,
     implant_with_channels,
     ribbon_solids,
@@ -71,6 +72,7 @@ __all__ = [
     "VIEW_PNG",
     "ExportReport",
     "ThinWallError",
+    "check_export",
     "export_plan",
     "write_html",
     "write_png",
@@ -156,6 +158,15 @@ class ExportReport:
         return self.out_dir / name
 
 
+def check_export(problem: Problem, printing: Printing, transfer_tube: float) -> float:
+    """Raise InputError for a lumen the channels cannot be swept with (:func:`~.stl.check_lumen`)
+    or that neighbouring channels' lumens would share (:func:`~.stl.check_lumen_pitch`), or a
+    bad transfer tube length; the transfer tube length (mm) as a float."""
+    check_lumen(problem, printing.lumen)
+    check_lumen_pitch(problem, printing.lumen)
+    return check_transfer_tube(transfer_tube)
+
+
 def export_plan(
     problem: Problem,
     plan: Plan,
@@ -180,8 +191,7 @@ def export_plan(
     started = time.perf_counter()
     printing = printing or problem.scenario.printing
     lumen = printing.lumen
-    check_lumen(problem, lumen)
-    transfer_tube = check_transfer_tube(transfer_tube)
+    transfer_tube = check_export(problem, printing, transfer_tube)
     if not any(ribbon.status == SOLVED for ribbon in plan.ribbons):
         raise InputError("ribbons", "the plan has no solved ribbon to export")
     channels = plan_channels(problem, plan, corner_radius(lumen))

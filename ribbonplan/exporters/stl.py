@@ -143,15 +143,47 @@ def ribbon_solids(solids: list[trimesh.Trimesh]) -> trimesh.Trimesh:
 
 
 def check_lumen(problem: Problem, lumen: float) -> None:
-    """Raise InputError (field ``lumen``) unless ``lumen`` is a diameter the channels can
-    be swept with: finite, at least :data:`~ribbonplan.limits.MIN_LUMEN` and below the smallest
-    bend diameter ``2 / max_curvature``.
+    """Raise InputError unless ``lumen`` is a diameter the channels can be swept with:
+    finite, at least :data:`~ribbonplan.limits.MIN_LUMEN` and below the smallest bend
+    diameter ``2 / max_curvature``. The error names the scenario's ``printing.lumen`` (and
+    its file) when ``lumen`` is the scenario's, else the parameter ``lumen``.
     """
-    lumen = checks.at_least(lumen, MIN_LUMEN, "lumen", "mm")
+    field, file = lumen_field(problem, lumen)
+    try:
+        lumen = checks.at_least(lumen, MIN_LUMEN, field, "mm")
+    except InputError as error:
+        raise InputError(error.field, error.problem, file) from None
     bend = 1.0 / problem.limits.max_curvature
     if corner_radius(lumen) >= bend:
         raise InputError(
-            "lumen",
+            field,
             f"{lumen:g} mm is too wide for channels bending at radius {bend:g} mm "
             "(the tube would fold into itself)",
+            file,
         )
+
+
+def check_lumen_pitch(problem: Problem, lumen: float) -> None:
+    """Raise InputError (named as by :func:`check_lumen`) when a ribbon has neighbouring
+    channels whose lumens, polygons of :data:`LUMEN_SIDES` sides (:func:`corner_radius`),
+    would touch or overlap across the pitch: the implant minus such lumens is no closed
+    solid, thin walls allowed or not."""
+    pitch = problem.scenario.channel.pitch
+    if any(spec.channels > 1 for spec in problem.ribbons) and 2 * corner_radius(lumen) >= pitch:
+        field, file = lumen_field(problem, lumen)
+        widest = math.floor(pitch * math.cos(math.pi / LUMEN_SIDES) * 1e4) / 1e4
+        raise InputError(
+            field,
+            f"{lumen:g} mm is too wide for the pitch {pitch:g} mm: neighbouring channels' "
+            f"lumens ({LUMEN_SIDES}-sided, {2 * corner_radius(lumen):.4g} mm corner to corner) "
+            f"would touch or merge; the lumen must be under {widest:g} mm",
+            file,
+        )
+
+
+def lumen_field(problem: Problem, lumen: float) -> tuple[str, str | None]:
+    """The field an error about ``lumen`` names and its file: the scenario's
+    ``printing.lumen`` when ``lumen`` is the scenario's, else the parameter ``lumen``."""
+    if lumen == problem.scenario.printing.lumen:
+        return "printing.lumen", None if problem.source is None else str(problem.source)
+    return "lumen", None

@@ -147,6 +147,20 @@ def remove_stale_staging(where: Path, name: str) -> None:
             shutil.rmtree(entry, ignore_errors=True)
 
 
+def _os_reason(error: OSError, where: Path | str) -> str:
+    """The operating system's words for ``error`` and the path, ``No space left on device
+    (DIR/ct/ct_0001.dcm)``: those of the first error in its chain of causes that has them (a
+    library may wrap the error, pydicom with its whole traceback in the message), else the
+    first line of its message; the path is ``where`` when the error names none."""
+    cause: BaseException | None = error
+    while cause is not None:
+        if isinstance(cause, OSError) and cause.strerror:
+            return f"{cause.strerror} ({cause.filename or error.filename or where})"
+        cause = cause.__cause__
+    text = str(error).strip().splitlines()
+    return f"{text[0] if text else type(error).__name__} ({error.filename or where})"
+
+
 @contextmanager
 def _staging(where: Path, name: str, shown: str) -> Iterator[Path]:
     """A fresh staging folder in ``where`` (made if missing), removed at the end; every
@@ -159,8 +173,7 @@ def _staging(where: Path, name: str, shown: str) -> Iterator[Path]:
         staging = Path(tempfile.mkdtemp(prefix=prefix, dir=where))
         yield staging
     except OSError as error:
-        reason = error.strerror or str(error)
-        raise OutputError(shown, f"cannot write: {reason} ({error.filename or where})") from None
+        raise OutputError(shown, f"cannot write: {_os_reason(error, where)}") from None
     finally:
         if staging is not None:
             shutil.rmtree(staging, ignore_errors=True)

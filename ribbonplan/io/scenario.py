@@ -267,5 +267,7 @@ def _problem_text(error: dict) -> str:
         return f"must be a finite number, got {error.get('input')!r}"
     if kind in ("float_type", "int_type"):
         return f"must be a number, got {error.get('input')!r}"
+    if kind in ("greater_than", "greater_than_equal", "less_than", "less_than_equal"):
+        return f"{message.replace('Input should be', 'must be')}, got {error.get('input')!r}"
     message = message.removeprefix("Value error, ")
     return message.replace("Input should be", "must be").replace("List should have", "must have")

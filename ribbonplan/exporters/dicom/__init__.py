@@ -47,7 +47,7 @@ from ribbonplan.problem import Problem
 from ribbonplan.status import SOLVED
 
 from ..stl import check_lumen, corner_radius, lumen_mesh
-from .common import PHANTOM, PHANTOM_NAME, Study, write_dataset
+from .common import PHANTOM, PHANTOM_NAME, Study, check_text, write_dataset
 from .ct import DEFAULT_MATERIAL_HU, CTVolume, ct_box, ct_datasets, synthetic_ct
 from .rtdose import rt_dose
 from .rtplan import PlanInputs, SourceFacts, channel_dwells, rt_plan
@@ -142,7 +142,8 @@ class DicomReport:
 def check_options(options: DicomOptions) -> None:
     """Raise InputError naming the option for a voxel size that is not a finite length > 0,
     a material HU outside :data:`HU_RANGE`, a bad transfer tube length, an air-kerma strength
-    that is not a finite number > 0 or an unknown source."""
+    that is not a finite number > 0, an unknown source, or a patient ID, patient name or
+    machine DICOM cannot hold as given (:func:`~.common.check_text`)."""
     checks.positive(options.voxel, "voxel", "mm")
     low, high = HU_RANGE
     if not low <= options.material_hu <= high:
@@ -153,12 +154,23 @@ def check_options(options: DicomOptions) -> None:
     check_source(options.source, options.air_kerma)
     if options.source_date is not None:
         parse_moment(options.source_date, "source_date")
-    machine = options.machine
-    if not 0 < len(machine) <= 16 or "\\" in machine or not machine.isprintable():
-        raise InputError(
-            "machine",
-            f"must be 1 to 16 printable characters without a backslash, got {machine!r}",
-        )
+    check_text(options.patient_id, "LO", "patient_id")
+    check_text(options.patient_name, "PN", "patient_name")
+    if not check_text(options.machine, "SH", "machine"):
+        raise InputError("machine", "must be 1 to 16 characters, got none")
+
+
+def check_names(problem: Problem) -> None:
+    """Raise InputError naming the scenario's field for a scenario, organ or ribbon name with
+    a backslash, which DICOM would read as two values (its other characters the scenario's
+    schema checks; a name longer than a DICOM value is cut to it)."""
+    file = None if problem.source is None else str(problem.source)
+    named = [("name", problem.name)]
+    named += [(f"organs[{i}].name", organ.name) for i, organ in enumerate(problem.scenario.organs)]
+    named += [(f"ribbons[{i}].name", spec.name) for i, spec in enumerate(problem.ribbons)]
+    for field, name in named:
+        if "\\" in name:
+            raise InputError(field, "has a backslash, which DICOM reads as a second value", file)
 
 
 def export_dicom(
@@ -179,6 +191,7 @@ def export_dicom(
     started = time.perf_counter()
     options = options or DicomOptions()
     check_options(options)
+    check_names(problem)
     lumen = options.lumen or problem.scenario.printing.lumen
     check_lumen(problem, lumen)
     if not any(ribbon.status == SOLVED for ribbon in plan.ribbons):

@@ -11,6 +11,11 @@ Images are axial with the standard orientation (rows along +x, columns along +y 
 study, one frame of reference shared by every object, one series per object (the CT images
 share theirs). **Patient data** are never invented: the defaults name the phantom
 (:data:`PHANTOM`) and leave birth date and sex empty.
+
+**Text.** Every dataset's Specific Character Set is ``ISO_IR 192`` (UTF-8, :data:`CHARACTER_SET`),
+which holds any name (Japanese, Cyrillic, ...). The strings a caller gives (patient, machine)
+are checked by :func:`check_text` so that they read back exactly: no backslash (DICOM's value
+separator), no control character, no leading or trailing space and DICOM's length per VR.
 """
 
 from __future__ import annotations
@@ -27,9 +32,10 @@ from pydicom.dataelem import RawDataElement
 from pydicom.dataset import Dataset, FileMetaDataset
 from pydicom.tag import Tag
 from pydicom.uid import PYDICOM_IMPLEMENTATION_UID, ImplicitVRLittleEndian, generate_uid
-from pydicom.valuerep import DSfloat
+from pydicom.valuerep import MAX_VALUE_LEN, DSfloat
 
 from ribbonplan import __version__
+from ribbonplan.errors import InputError
 
 #: Patient ID when none is given: the implant is a phantom, not a patient.
 PHANTOM = "ribbonplan phantom"
@@ -46,6 +52,14 @@ CT_IMAGE_STORAGE = "1.2.840.10008.5.1.4.1.1.2"
 RT_STRUCTURE_SET_STORAGE = "1.2.840.10008.5.1.4.1.1.481.3"
 RT_PLAN_STORAGE = "1.2.840.10008.5.1.4.1.1.481.5"
 RT_DOSE_STORAGE = "1.2.840.10008.5.1.4.1.1.481.2"
+
+#: Specific Character Set of every dataset: UTF-8, which holds every name.
+CHARACTER_SET = "ISO_IR 192"
+#: Most characters of a Person Name's component group (``=`` separates at most
+#: :data:`PN_GROUPS`, ``^`` at most :data:`PN_COMPONENTS` components in each), PS3.5 6.2.
+PN_GROUP_LENGTH = 64
+PN_GROUPS = 3
+PN_COMPONENTS = 5
 
 #: Series numbers, one per object.
 SERIES_NUMBERS = {"CT": 1, "RTSTRUCT": 2, "RTPLAN": 3, "RTDOSE": 4}
@@ -126,6 +140,60 @@ class Study:
         return self.when.strftime("%H%M%S")
 
 
+def check_text(value: str, vr: str, name: str) -> str:
+    """``value`` if it reads back exactly as a DICOM value of ``vr`` (``SH``, ``LO`` or
+    ``PN``) in :data:`CHARACTER_SET`: one value (no backslash), printable characters only (no
+    control character), no leading or trailing space (DICOM drops them), at most pydicom's
+    ``MAX_VALUE_LEN`` characters (SH 16, LO 64) or, for a PN, at most :data:`PN_GROUPS`
+    component groups of :data:`PN_GROUP_LENGTH` characters and :data:`PN_COMPONENTS`
+    components each.
+
+    Raises:
+        InputError: naming ``name`` and the first problem found.
+    """
+    if not isinstance(value, str):
+        raise InputError(name, f"must be a string (DICOM {vr}), got {value!r}")
+    if "\\" in value:
+        raise InputError(name, "has a backslash, which DICOM reads as a second value")
+    bad = next((char for char in value if not char.isprintable()), None)
+    if bad is not None:
+        raise InputError(
+            name, f"has the control or unprintable character {bad!r}, which DICOM {vr} forbids"
+        )
+    if value != value.strip(" "):
+        raise InputError(name, "begins or ends with a space, which DICOM drops")
+    if vr == "PN":
+        _check_person_name(value, name)
+    elif len(value) > MAX_VALUE_LEN[vr]:
+        raise InputError(
+            name, f"has {len(value)} characters, more than DICOM {vr}'s {MAX_VALUE_LEN[vr]}"
+        )
+    return value
+
+
+def _check_person_name(value: str, name: str) -> None:
+    """InputError naming ``name`` for a PN of too many component groups or components, or a
+    component group of too many characters."""
+    groups = value.split("=")
+    if len(groups) > PN_GROUPS:
+        raise InputError(
+            name, f"has {len(groups)} component groups (=), more than DICOM PN's {PN_GROUPS}"
+        )
+    for group in groups:
+        if len(group) > PN_GROUP_LENGTH:
+            raise InputError(
+                name,
+                f"has a component group of {len(group)} characters, more than DICOM PN's "
+                f"{PN_GROUP_LENGTH}",
+            )
+        if group.count("^") >= PN_COMPONENTS:
+            raise InputError(
+                name,
+                f"has {group.count('^') + 1} components (^) in a group, more than DICOM PN's "
+                f"{PN_COMPONENTS}",
+            )
+
+
 def base_dataset(
     study: Study, modality: str, sop_class_uid: str, series_uid: str, description: str
 ) -> Dataset:
@@ -135,13 +203,13 @@ def base_dataset(
     ds = Dataset()
     ds.SOPClassUID = sop_class_uid
     ds.SOPInstanceUID = generate_uid()
-    ds.SpecificCharacterSet = "ISO_IR 100"
+    ds.SpecificCharacterSet = CHARACTER_SET
     ds.InstanceCreationDate, ds.InstanceCreationTime = study.date, study.time
     ds.PatientName, ds.PatientID = study.patient_name, study.patient_id
     ds.PatientBirthDate, ds.PatientSex = "", ""
     ds.StudyInstanceUID, ds.StudyID = study.study_uid, "1"
     ds.StudyDate, ds.StudyTime = study.date, study.time
-    ds.StudyDescription = study.description
+    ds.StudyDescription = study.description[:64]
     ds.ReferringPhysicianName, ds.AccessionNumber = "", ""
     ds.Modality, ds.SeriesInstanceUID = modality, series_uid
     ds.SeriesNumber = SERIES_NUMBERS[modality]
