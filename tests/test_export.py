@@ -297,17 +297,15 @@ def twisted():
     return problem, plan_of(problem, steps)
 
 
-def test_wide_lumens_merge_and_stay_watertight(twisted, tmp_path):
+def test_lumens_merging_across_the_pitch_are_refused(twisted, tmp_path):
+    # Merged neighbouring lumens once exported here (straight channels) but made the implant
+    # "not watertight" on curved ones (implant-fig8, issue 28): no wall is no thin wall, so
+    # --allow-thin-walls does not allow it.
     problem, plan = twisted
     wide = Printing(lumen=3.0)
-    report = export_plan(problem, plan, tmp_path / "wide", wide, allow_thin_walls=True)
-    lumens = load(report, "channels.stl")
-    assert lumens.is_watertight and lumens.body_count == 3  # one merged body per ribbon
-    assert report.walls.between_lumens < 0
-    printed = load(report, "implant_with_channels.stl")
-    assert printed.is_watertight and printed.body_count == 1
-    expected = report.implant_volume - report.removed_volume - report.engraved_volume
-    assert printed.volume == pytest.approx(expected)
+    with pytest.raises(InputError, match=r"^lumen: 3 mm is too wide for the pitch 2.5 mm: "):
+        export_plan(problem, plan, tmp_path / "wide", wide, allow_thin_walls=True)
+    assert not (tmp_path / "wide").exists()
 
 
 def test_twisted_channels_follow_the_binormal(twisted, tmp_path):
