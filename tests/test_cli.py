@@ -63,6 +63,22 @@ def test_usage_error_exit_code():
     assert run("inspect").returncode == 2
 
 
+@pytest.mark.parametrize(
+    ("argv", "shown"),
+    [
+        (["dose", "--prescription", "1_0"], "argument --prescription: not a number: '1_0'"),
+        (["export", "--lumen", "\u0661"], "argument --lumen: not a number: '\u0661'"),
+        (["plan", "--seed", "1_0"], "argument --seed: not a whole number: '1_0'"),
+        (["plan", "--max-grid-points", "\u0661\u0662"], "not a whole number: '\u0661\u0662'"),
+    ],
+)
+def test_numbers_python_reads_but_a_user_does_not_write_are_usage_errors(argv, shown, capsys):
+    with pytest.raises(SystemExit) as stopped:
+        main([argv[0], "no-obstacle", "x.json", "--out", "o", *argv[1:]])
+    assert stopped.value.code == 2
+    assert shown in capsys.readouterr().err.strip().splitlines()[-1]
+
+
 def test_console_script_installed():
     script = Path(sys.executable).parent / "ribbonplan"
     if not script.exists():

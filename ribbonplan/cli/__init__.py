@@ -40,7 +40,7 @@ from ribbonplan.errors import InputError, RibbonplanError, printable
 from ribbonplan.io.builtin import builtin_scenarios
 from ribbonplan.limits import WorkLimits, set_work_limits, work_limits
 
-from .common import WORK_LIMIT_FLAGS, exit_code_of, with_options
+from .common import WORK_LIMIT_FLAGS, exit_code_of, integer, with_options
 
 #: Every command, with its one-line help; ``ribbonplan.cli.<command>`` implements it.
 COMMANDS: dict[str, str] = {
@@ -92,7 +92,7 @@ def _work_limit_arguments(parser: argparse.ArgumentParser) -> None:
     for name, option in WORK_LIMIT_FLAGS.items():
         parser.add_argument(
             option,
-            type=int,
+            type=integer,
             metavar="N",
             default=argparse.SUPPRESS,
             help=f"work limit: most {name.replace('_', ' ')} (default {getattr(defaults, name)})",

@@ -24,7 +24,9 @@ from .common import (
     EXIT_NOT_SOLVED,
     EXIT_OK,
     check_output,
+    integer,
     load_problem,
+    number,
     planner_console,
     planner_progress,
     quiet_argument,
@@ -56,11 +58,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="plan the channels farthest from the entry first, or nearest first (default farthest)",
     )
     parser.add_argument(
-        "--seed", type=int, default=defaults.seed, help=f"random seed (default {defaults.seed})"
+        "--seed", type=integer, default=defaults.seed, help=f"random seed (default {defaults.seed})"
     )
     parser.add_argument(
         "--time-limit",
-        type=float,
+        type=number,
         default=BASELINE_TIME_LIMIT,
         metavar="S",
         help=f"RRT time budget per channel in seconds (default {BASELINE_TIME_LIMIT:g})",

@@ -6,6 +6,7 @@ summary."""
 from __future__ import annotations
 
 import argparse
+import math
 import re
 import sys
 from collections.abc import Iterable
@@ -13,6 +14,7 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+from ribbonplan.checks import DECIMAL
 from ribbonplan.errors import (
     InputError,
     LimitsMissedError,
@@ -32,6 +34,9 @@ EXIT_OK, EXIT_BAD_INPUT, EXIT_USAGE, EXIT_INVALID_PLAN, EXIT_NOT_SOLVED = 0, 1, 
 EXIT_NOT_PRINTABLE = 5
 EXIT_LIMITS_MISSED = 6
 
+
+#: A whole number as an option writes it.
+INTEGER = re.compile(r"[+-]?\d+", re.ASCII)
 
 #: Width of the output when it goes to a file or a pipe: wide enough that no table is cut.
 PIPED_WIDTH = 1000
@@ -93,6 +98,28 @@ def with_options(text: str, flags: dict[str, str]) -> str:
     return text
 
 
+def number(text: str) -> float:
+    """An option's number (argparse's ``type``): a finite one must be written as
+    :data:`ribbonplan.checks.DECIMAL` says, so ``1_0`` or Arabic-Indic digits are refused
+    rather than read as Python reads them; ``nan`` and ``inf`` go on to the library's check,
+    which names the parameter (exit 1)."""
+    value = float(text)
+    if math.isfinite(value) and DECIMAL.fullmatch(text.strip()) is None:
+        raise argparse.ArgumentTypeError(
+            f"not a number: {text!r} (digits, a sign, a point and an exponent only)"
+        )
+    return value
+
+
+def integer(text: str) -> int:
+    """An option's whole number: ASCII digits with an optional sign (argparse's ``type``;
+    ``1_0`` is refused, not read as 10)."""
+    value = int(text)
+    if INTEGER.fullmatch(text.strip()) is None:
+        raise argparse.ArgumentTypeError(f"not a whole number: {text!r} (digits and a sign only)")
+    return value
+
+
 def flags_of(*names: str) -> dict[str, str]:
     """The options of the parameters ``names`` (:data:`PARAMETER_FLAGS`), a command's
     ``FLAGS``."""
@@ -115,7 +142,7 @@ def scenario_arguments(parser: argparse.ArgumentParser, plan_file: bool = False)
     if plan_file:
         parser.add_argument("plan", metavar="PLAN", help="plan file (ribbonplan/plan-1 JSON)")
     parser.add_argument(
-        "--channels", type=int, metavar="N", help="replace every ribbon's channel count by N"
+        "--channels", type=integer, metavar="N", help="replace every ribbon's channel count by N"
     )
 
 

@@ -17,6 +17,7 @@ from .common import (
     load_plan,
     load_problem,
     naming_file,
+    number,
     scenario_arguments,
     stdout_console,
 )
@@ -29,7 +30,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     scenario_arguments(parser, plan_file=True)
     parser.add_argument(
         "--eps",
-        type=float,
+        type=number,
         nargs="+",
         default=[DEFAULT_COVERAGE_RADIUS],
         metavar="E",

@@ -19,8 +19,10 @@ from .common import (
     EXIT_OK,
     check_output,
     flags_of,
+    integer,
     load_problem,
     naming_file,
+    number,
     quiet_argument,
     stdout_console,
     warn_if_missed,
@@ -38,20 +40,20 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", required=True, type=Path, metavar="DIR", help="output folder")
     parser.add_argument(
         "--seed",
-        type=int,
+        type=integer,
         default=defaults.seed,
         help=f"RRT seed of the first routing start (default {defaults.seed})",
     )
     parser.add_argument(
         "--time-limit",
-        type=float,
+        type=number,
         default=defaults.time_limit,
         metavar="S",
         help=f"RRT seconds per ribbon and start (default {defaults.time_limit:g})",
     )
     parser.add_argument(
         "--workers",
-        type=int,
+        type=integer,
         default=defaults.workers,
         metavar="N",
         help="processes for the candidates and the routing starts (default 1: in this "

@@ -33,9 +33,11 @@ from .common import (
     EXIT_OK,
     check_output,
     flags_of,
+    integer,
     load_plan,
     load_problem,
     naming_plan,
+    number,
     scenario_arguments,
     stdout_console,
 )
@@ -88,21 +90,21 @@ def _study_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--voxel",
-        type=float,
+        type=number,
         default=DEFAULT_VOXEL,
         metavar="MM",
         help=f"voxel size of the synthetic CT in mm (default {DEFAULT_VOXEL:g})",
     )
     parser.add_argument(
         "--material-hu",
-        type=int,
+        type=integer,
         default=DEFAULT_MATERIAL_HU,
         metavar="HU",
         help=f"CT number of the printing material in HU (default {DEFAULT_MATERIAL_HU})",
     )
     parser.add_argument(
         "--lumen",
-        type=float,
+        type=number,
         metavar="MM",
         help="lumen diameter in mm of the channel ROIs and the CT's air (default: the "
         "scenario's printing block, else 1.75)",
@@ -113,7 +115,7 @@ def _delivery_arguments(parser: argparse.ArgumentParser) -> None:
     """The afterloader, its transfer tube and the source of a plan without dwell times."""
     parser.add_argument(
         "--transfer-tube",
-        type=float,
+        type=number,
         default=0.0,
         metavar="MM",
         help="transfer tube length in mm, from the afterloader to the entry face, added to the "
@@ -127,7 +129,7 @@ def _delivery_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--air-kerma",
-        type=float,
+        type=number,
         metavar="U",
         help=f"air-kerma strength S_K in U without --dwells (default {DEFAULT_AIR_KERMA:g}; "
         "with --dwells the file's)",

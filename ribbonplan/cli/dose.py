@@ -24,6 +24,7 @@ from .common import (
     load_plan,
     load_problem,
     naming_file,
+    number,
     scenario_arguments,
     stdout_console,
     warn_if_missed,
@@ -73,7 +74,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--min-v100",
-        type=float,
+        type=number,
         default=DEFAULT_MIN_V100,
         metavar="F",
         help=f"least V100 (fraction) the organ limits may leave (default {DEFAULT_MIN_V100:g})",
@@ -105,14 +106,14 @@ def _source_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--prescription",
-        type=float,
+        type=number,
         default=DEFAULT_PRESCRIPTION,
         metavar="GY",
         help=f"prescribed tumour dose in Gy (default {DEFAULT_PRESCRIPTION:g})",
     )
     parser.add_argument(
         "--air-kerma",
-        type=float,
+        type=number,
         default=DEFAULT_AIR_KERMA,
         metavar="U",
         help="air-kerma strength S_K in U on the treatment day, or on --calibration-date "
@@ -126,7 +127,7 @@ def _source_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--step",
-        type=float,
+        type=number,
         default=2.5,
         metavar="MM",
         help=f"distance between dwell positions: {', '.join(f'{s:g}' for s in STEPS)} mm "
@@ -134,14 +135,14 @@ def _source_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--tip-offset",
-        type=float,
+        type=number,
         metavar="MM",
         help="channel end to first dwell position in mm (default: half the source capsule "
         "plus a 1 mm end plug)",
     )
     parser.add_argument(
         "--min-dwell-time",
-        type=float,
+        type=number,
         default=DEFAULT_MIN_DWELL_TIME,
         metavar="S",
         help=f"least dwell time in s (default {DEFAULT_MIN_DWELL_TIME:g})",
@@ -153,7 +154,7 @@ def _weight_arguments(parser: argparse.ArgumentParser) -> None:
     for name, (flag, meaning) in WEIGHT_OPTIONS.items():
         parser.add_argument(
             flag,
-            type=float,
+            type=number,
             default=getattr(defaults, name),
             metavar="W",
             help=f"LP: {meaning} (default {getattr(defaults, name):g})",

@@ -22,6 +22,7 @@ from .common import (
     load_plan,
     load_problem,
     naming_plan,
+    number,
     scenario_arguments,
     stdout_console,
     with_options,
@@ -48,14 +49,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     ):
         parser.add_argument(
             f"--{name.replace('_', '-')}",
-            type=float,
+            type=number,
             metavar="MM",
             help=f"{what} in mm (default: the scenario's printing block, else "
             f"{getattr(defaults, name):g})",
         )
     parser.add_argument(
         "--transfer-tube",
-        type=float,
+        type=number,
         default=0.0,
         metavar="L",
         help="transfer tube length in mm, from the afterloader to the entry face, added to "

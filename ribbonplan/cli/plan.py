@@ -27,7 +27,9 @@ from .common import (
     EXIT_OK,
     check_output,
     flags_of,
+    integer,
     load_problem,
+    number,
     planner_console,
     planner_progress,
     quiet_argument,
@@ -74,7 +76,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_rrt_arguments(parser)
     parser.add_argument(
         "--starts",
-        type=int,
+        type=integer,
         default=1,
         metavar="K",
         help="independent RRT + SQP pipelines (start k: seed SEED+k, the planning order "
@@ -83,7 +85,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--workers",
-        type=int,
+        type=integer,
         default=None,
         metavar="N",
         help="processes running the starts on this machine (default: every core; 1: in this "
@@ -104,13 +106,13 @@ def add_rrt_arguments(parser: argparse.ArgumentParser) -> None:
     defaults = RRTSettings()
     parser.add_argument(
         "--seed",
-        type=int,
+        type=integer,
         default=defaults.seed,
         help=f"random seed; the same seed gives the same plan (default {defaults.seed})",
     )
     parser.add_argument(
         "--time-limit",
-        type=float,
+        type=number,
         default=defaults.time_limit,
         metavar="S",
         help=f"RRT time budget per ribbon in seconds (default {defaults.time_limit:g})",
@@ -124,7 +126,7 @@ def add_rrt_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--max-iterations",
-        type=int,
+        type=integer,
         default=defaults.max_iterations,
         metavar="N",
         help=f"RRT iterations per ribbon (default {defaults.max_iterations})",
@@ -138,7 +140,7 @@ def add_rrt_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--attempts",
-        type=int,
+        type=integer,
         default=defaults.attempts,
         metavar="N",
         help="times the RRT may plan the sequence again, ribbons that failed after others "
