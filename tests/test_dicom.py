@@ -581,3 +581,13 @@ def test_set_decimals_writes_the_ds_strings_of_the_rounded_values(tmp_path):
     assert max(len(v) for v in expected) <= 16
     with pytest.raises(ValueError, match="ContourData"):
         set_decimals(Dataset(), "ContourData", [1.0, np.nan])
+
+
+def test_an_organ_named_as_another_structure_of_the_study_is_refused(tmp_path):
+    problem, plan = small_problem(tmp_path)
+    text = Path(problem.source).read_text().replace('"rectum"', '"Obstacle  1"')
+    renamed = tmp_path / "renamed.yaml"
+    renamed.write_text(text)
+    with pytest.raises(InputError, match=r"^organs\[0\]\.name: 'Obstacle  1' is also the ROI"):
+        export_dicom(load_scenario(renamed), plan, tmp_path / "out", options=DicomOptions(voxel=2))
+    assert not (tmp_path / "out").exists()

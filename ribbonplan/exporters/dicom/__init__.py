@@ -291,6 +291,24 @@ def _write(datasets: dict[str, Dataset], target: Path) -> int:
         return sum(path.stat().st_size for path in staging.rglob("*.dcm"))
 
 
+def _check_organ_names(names: list[str], channel_titles: list[str], problem: Problem) -> None:
+    """:class:`InputError` naming ``organs[i].name`` when an organ would share its ROI Name
+    (case and spaces aside, as a planning system may compare them) with another structure
+    of the study (``implant``, ``tumour 1``, ``obstacle 2``, a channel's title)."""
+    every = [_roi_key(name) for name in [*names, *channel_titles]]
+    for i, organ in enumerate(problem.scenario.organs):
+        if every.count(_roi_key(organ.name)) > 1:
+            raise InputError(
+                f"organs[{i}].name",
+                f"{organ.name!r} is also the ROI Name of another structure of the DICOM study "
+                "(the implant, a tumour, an obstacle or a channel); rename the organ",
+            )
+
+
+def _roi_key(name: str) -> str:
+    return " ".join(name.casefold().split())
+
+
 def _rois(problem: Problem, channels: list[Channel], lumen: float) -> list[Roi]:
     """The structures, implant first, then tumours, organs, obstacles and channel lumens
     (each lumen's part inside the implant: not the 1 mm past the entry face the cut needs)."""
@@ -304,6 +322,7 @@ def _rois(problem: Problem, channels: list[Channel], lumen: float) -> list[Roi]:
         for i, organ in enumerate(problem.scenario.organs)
     ]
     named += [(f"obstacle {i + 1}", "AVOIDANCE", o.mesh) for i, o in enumerate(problem.obstacles)]
+    _check_organ_names([name for name, _, _ in named], [c.title for c in channels], problem)
     implant = to_manifold(problem.implant.mesh)
     for channel in channels:
         tube = to_manifold(lumen_mesh(channel, lumen, problem.entry))
