@@ -10,9 +10,9 @@ before it is allocated: the verifier's cross-sections (``verify``, ``export``), 
 points of the tumours' and the organs' grids (``coverage``, ``dose``) and of the dose grid
 (``dose --nrrd``, ``dicom``, ``view``), the dwells of a dwell plan (``dose``'s candidates, a
 dwell file), the point-dwell pairs of a dose, the entries of the dwell-time LP (``dose``,
-``design``) and the starts of ``plan --starts``. Past one, the command refuses in one line
-naming the option that changes it (:func:`check_work`); :func:`set_work_limits` raises or
-lowers them (the command line's options of the same names).
+``design``), the starts of ``plan --starts`` and the points of a ``tg43`` CSV. Past one, the
+command refuses in one line naming the option that changes it (:func:`check_work`);
+:func:`set_work_limits` raises or lowers them (the command line's options of the same names).
 """
 
 from __future__ import annotations
@@ -37,6 +37,11 @@ MAX_MAGNITUDE = 1e6
 #: run in float32 (about 1e-5 mm at 100 mm from the origin), so much narrower tubes
 #: degenerate; no catheter or printer comes near it.
 MIN_LUMEN = 0.1
+#: Smallest size of a scenario's solids (box sides, cylinder radius and height, sphere radius),
+#: of its entry region (disk radius, rectangle sides) and of its channels (pitch, thickness),
+#: mm: 0.01 mm, far below any printer or CT and far above the float32 rounding of the booleans
+#: (about 1e-5 mm), where a thinner solid degenerates (no volume, no centre).
+MIN_SIZE = 0.01
 
 
 @dataclass(frozen=True)
@@ -45,8 +50,8 @@ class WorkLimits:
 
     Attributes:
         sweep_samples: most cross-sections the verifier sweeps over all ribbons of a plan
-            (about 35 kB each with every check: 3.5 GB and a minute or so at the limit of
-            10^5, 30 times the demo plan's 3,000).
+            (10^5, 30 times the demo plan's 3,000; the memory of one is in README.md's table
+            of the work limits).
         grid_points: most grid points of the tumours' grid boxes (before the inside test), of
             the organs' grid boxes (all organs together), or of the dose grid (about 50 bytes
             each; 2 x 10^7 is a 0.1 mm grid over a 27 mm cube).
@@ -55,14 +60,15 @@ class WorkLimits:
             along 50 m; implant-oar has 336 at a 1 mm step).
         dose_pairs: most point-dwell pairs of one dose calculation: the structures' points
             times the candidate dwells (``dose``), or a dose grid's points times the dwells
-            with time (``dose --nrrd``, ``dicom``, ``view``); evaluated in blocks of a few MB,
-            at about 4 million pairs a second on one core (2 minutes at the limit of 5 x 10^8,
-            500 loaded dwells on a million grid points; ``dicom`` of implant-oar needs
-            1.7 x 10^7, ``dose`` of it 7 x 10^6).
+            with a time (``dose --nrrd``, ``dicom``, ``view``), evaluated a block at a time
+            (5 x 10^8, 500 loaded dwells on a million grid points; ``dicom`` of implant-oar
+            needs 1.7 x 10^7; the time at the limit is in README.md's table).
         lp_entries: most entries of the dwell-time LP, its points times the candidate dwells
-            (about 100 bytes each: 2 GB at the limit of 2 x 10^7; design-oar needs 8 x 10^6,
-            ``dose`` of implant-oar 10^6).
+            (2 x 10^7; design-oar needs 8 x 10^6, ``dose`` of implant-oar 10^6; the memory of
+            one is in README.md's table).
         starts: most starts of ``plan --starts`` (each a whole RRT + SQP pipeline).
+        tg43_points: most points (lines after the header) of a ``tg43`` CSV (at the limit of
+            10^6, about 5 s and 0.5 GB in all; 16 million lines took 88 s and 5.8 GB).
     """
 
     sweep_samples: int = 10**5
@@ -71,6 +77,7 @@ class WorkLimits:
     dose_pairs: int = 5 * 10**8
     lp_entries: int = 2 * 10**7
     starts: int = 1000
+    tg43_points: int = 10**6
 
 
 _current = WorkLimits()
@@ -106,8 +113,19 @@ def check_work(name: str, count: float, field: str, what: str, smaller: str) -> 
     """
     limit = getattr(_current, name)
     if count > limit:
+        shown, most = _distinct(count, limit)
         raise WorkLimitError(
             field,
-            f"needs about {count:.3g} {what}, more than the limit {limit:.3g}; ask for less "
+            f"needs about {shown} {what}, more than the limit {most}; ask for less "
             f"({smaller}) or raise the work limit {name}",
         )
+
+
+def _distinct(count: float, limit: float) -> tuple[str, str]:
+    """``count`` and ``limit`` to 3 significant digits, or to as many more as make them
+    differ (100001 against 100000, not 1e+05 against 1e+05)."""
+    for digits in range(3, 18):
+        shown, most = f"{count:.{digits}g}", f"{limit:.{digits}g}"
+        if shown != most:
+            break
+    return shown, most

@@ -1,12 +1,13 @@
 """The pipeline: RRT (stage 1) -> SQP (stage 2) -> dense verification -> failed ribbons marked.
 
 This is the one place where the stages are put together; the command line, the benchmarks
-and the package face (:mod:`ribbonplan`) call it. Every plan it returns has passed the
-verifier: a ribbon that does not (a planner bug, logged as an error) is marked ``failed``
-with the rule it breaks as its reason. The optimizer verifies the ribbons it returns
-(:attr:`~ribbonplan.planning.sqp.SQPResult.valid`); when they passed, the plan made of them
-is not verified a second time. Lengths are millimetres, angles radians, times
-seconds.
+and the package face (:mod:`ribbonplan`) call it. Each function imports what it uses when it
+is called, so that a command that only writes (``dose``, ``view``) loads no planner. Every
+plan it returns has passed the verifier: a ribbon that does not (a planner bug, logged as an
+error) is marked ``failed`` with the rule it breaks as its reason. The optimizer verifies the
+ribbons it returns (:attr:`~ribbonplan.planning.sqp.SQPResult.valid`); when they passed, the
+plan made of them is not verified a second time. Lengths are millimetres, angles radians,
+times seconds.
 """
 
 from __future__ import annotations
@@ -18,8 +19,6 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from ribbonplan.errors import InputError, RibbonplanError
-from ribbonplan.planning.rrt import Progress, RRTResult, RRTSettings, plan_rrt
-from ribbonplan.planning.sqp import SQPResult, SQPSettings, optimize
 from ribbonplan.plans import Plan
 from ribbonplan.problem import Problem
 from ribbonplan.status import FAILED
@@ -29,9 +28,10 @@ if TYPE_CHECKING:
     from ribbonplan.dose.dwells import DwellPlan
     from ribbonplan.evaluation.coverage import Coverage
     from ribbonplan.evaluation.dose import DoseOptions, DoseResult
-    from ribbonplan.exporters import ExportReport
+    from ribbonplan.exporters import ExportOptions, ExportReport
     from ribbonplan.exporters.dicom import DicomOptions, DicomReport
-    from ribbonplan.schema import Printing
+    from ribbonplan.planning.rrt import Progress, RRTResult, RRTSettings
+    from ribbonplan.planning.sqp import SQPResult, SQPSettings
 
 __all__ = [
     "INITS",
@@ -41,10 +41,12 @@ __all__ = [
     "coverage",
     "export",
     "export_dicom",
+    "export_dose",
     "mark_failed",
     "plan",
     "run",
     "verify",
+    "view",
 ]
 
 log = logging.getLogger(__name__)
@@ -119,6 +121,9 @@ def run(
     Raises:
         ValueError: ``stage`` or ``init`` is unknown.
     """
+    from ribbonplan.planning.rrt import RRTSettings, plan_rrt
+    from ribbonplan.planning.sqp import SQPSettings, optimize
+
     if stage not in STAGES or init not in INITS:
         raise ValueError(f"stage must be one of {STAGES} and init one of {INITS}")
     if not problem.ribbons:
@@ -133,10 +138,12 @@ def run(
     if stage == "rrt":
         return PipelineResult(mark_failed(problem, rrt_result.to_plan(problem)), rrt_result, None)
     announce("sqp")
-    optimized = optimize(problem, rrt_result, sqp or SQPSettings())
+    initial = None if rrt_result is None else rrt_result.ribbons
+    optimized = optimize(problem, initial, sqp or SQPSettings())
     for message in optimized.messages:
         log.warning("%s", message)
-    plan = optimized.to_plan(problem)
+    earlier = {} if rrt_result is None else {"rrt": rrt_result.stage_summary()}
+    plan = optimized.to_plan(problem, earlier_stages=earlier)
     if optimized.valid is not True:  # else the optimizer verified these very ribbons
         plan = mark_failed(problem, plan)
     return PipelineResult(plan, rrt_result, optimized)
@@ -156,6 +163,8 @@ def plan(
     included); see :func:`run` for progress reports, straight-line starts and the stages'
     results. Lengths in the plan are millimetres, angles radians.
     """
+    from ribbonplan.planning.rrt import RRTSettings
+
     return run(problem, stage=stage, rrt=rrt or RRTSettings(seed=seed), sqp=sqp).plan
 
 
@@ -202,37 +211,54 @@ def plan_dose(
 
 
 def export(
+    problem: Problem, plan: Plan, out_dir: str | Path, *, options: ExportOptions | None = None
+) -> ExportReport:
+    """Verify ``plan``, then write every output (STL to print, lumens, ribbon solids, 3D
+    Slicer markups, ``channels.csv``, viewer) of its solved ribbons into ``out_dir`` (created;
+    replaced atomically). ``options`` (:class:`ribbonplan.exporters.ExportOptions`) sets the
+    printing profile (mm), whether thin walls are allowed and the transfer tube (mm).
+
+    Raises:
+        InvalidPlanError: the plan breaks a rule; nothing is written.
+        ThinWallError: a wall would be thinner than the profile's ``min_wall``; nothing is written.
+    """
+    from ribbonplan.exporters import ExportOptions, check_export, export_plan
+
+    chosen = options or ExportOptions()
+    check_export(problem, chosen.printing or problem.scenario.printing, chosen.transfer_tube)
+    report = verify_plan(problem, plan)
+    if not report.valid:
+        raise InvalidPlanError(report)
+    return export_plan(problem, plan, out_dir, options)
+
+
+def export_dose(
     problem: Problem,
     plan: Plan,
     out_dir: str | Path,
     *,
-    printing: Printing | None = None,
-    allow_thin_walls: bool = False,
-    transfer_tube: float = 0.0,
-) -> ExportReport:
-    """Verify ``plan``, then write every output (STL to print, lumens, ribbon solids, 3D
-    Slicer markups, ``channels.csv``, viewer) of its solved ribbons into ``out_dir``.
-
-    Args:
-        problem: the loaded scenario.
-        plan: a plan of it.
-        out_dir: the folder to write into (created; replaced atomically).
-        printing: the printing profile (catheter, lumen and least wall, mm); the scenario's
-            if ``None`` (:func:`ribbonplan.printing.profile_with` overrides some values).
-        allow_thin_walls: export even when a wall is thinner than the profile's ``min_wall``.
-        transfer_tube: the afterloader's transfer tube up to the entry face (mm; 0: not
-            given), added to the channels' inner and effective lengths in ``channels.csv``.
+    options: DoseOptions | None = None,
+    allow_missed_limits: bool = False,
+    nrrd: bool = False,
+) -> DoseResult:
+    """:func:`plan_dose`, then its folder written into ``out_dir`` (all or nothing; see
+    :mod:`ribbonplan.exporters.dose_folder`): ``dwells.json``, ``dose.json``, the DVH, the
+    viewer and, with ``nrrd``, ``dose.nrrd``. Units: mm, s, Gy, U.
 
     Raises:
-        InvalidPlanError: the plan breaks a rule; nothing is written.
-        ThinWallError: a wall would be thinner than ``min_wall``; nothing is written.
+        LimitsMissedError: the organ limits leave V100 below ``options.min_v100`` and not
+            ``allow_missed_limits``; nothing is written.
+        InputError: an option is unusable, naming the parameter.
     """
-    from ribbonplan.exporters import export_plan
+    from ribbonplan.evaluation.dose import check_limits_met
+    from ribbonplan.exporters.dose_folder import write_dose_folder
 
-    report = verify_plan(problem, plan)
-    if not report.valid:
-        raise InvalidPlanError(report)
-    return export_plan(problem, plan, out_dir, printing, allow_thin_walls, transfer_tube)
+    result = plan_dose(problem, plan, options)
+    check_limits_met(result, allow_missed_limits)
+    tumours_and_organs = result.dvh_samples()
+    document = result.to_dict()
+    write_dose_folder(problem, plan, result.dwells, document, tumours_and_organs, out_dir, nrrd)
+    return result
 
 
 def export_dicom(
@@ -254,12 +280,59 @@ def export_dicom(
         InvalidPlanError: the plan breaks a rule; nothing is written.
         InputError: an option is unusable or ``dwells`` is not of this scenario and plan.
     """
+    from ribbonplan.exporters.dicom import DicomOptions, check_names, check_options
     from ribbonplan.exporters.dicom import export_dicom as write_study
 
+    check_options(options or DicomOptions())  # before the plan is verified
+    check_names(problem)
     report = verify_plan(problem, plan)
     if not report.valid:
         raise InvalidPlanError(report)
     return write_study(problem, plan, out_dir, dwells, options)
+
+
+def view(
+    problem: Problem,
+    plan: Plan,
+    *,
+    html: str | Path | None = None,
+    png: str | Path | None = None,
+    dwells: DwellPlan | None = None,
+) -> list[Path]:
+    """Write the viewer outputs of ``plan`` (not verified; unsolved ribbons are left out):
+    the interactive page ``html`` and the picture ``png``, each when given, each written
+    atomically; with ``dwells``, the page also shows their isodose surfaces at 100 % and
+    150 % of their prescription. The paths written.
+
+    Raises:
+        InputError: ``dwells`` are not of this scenario and these channels (field
+            ``dwells``).
+    """
+    from ribbonplan.dose.dwells import check_dwells
+    from ribbonplan.dose.grid import plan_dose_grid
+    from ribbonplan.exporters.view import ISODOSE_SPACING, IsodoseView, ribbon_views, write_html
+    from ribbonplan.io.files import write_atomically
+
+    views = ribbon_views(problem, plan)
+    isodose = None
+    if dwells is not None:
+        check_dwells(problem, [c for one in views for c in one.channels], dwells)
+        grid = plan_dose_grid(problem, dwells, ISODOSE_SPACING, dwells_field="dwells")
+        isodose = IsodoseView(grid, dwells.prescription)
+    written = []
+    if html is not None:
+        written.append(
+            write_atomically(
+                Path(html), lambda path: write_html(problem, plan, path, views, isodose)
+            )
+        )
+    if png is not None:
+        from ribbonplan.exporters.picture import write_png
+
+        written.append(
+            write_atomically(Path(png), lambda path: write_png(problem, plan, path, views))
+        )
+    return written
 
 
 def mark_failed(problem: Problem, plan: Plan) -> Plan:

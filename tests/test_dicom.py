@@ -415,8 +415,10 @@ def test_the_source_reference_is_the_calibration_never_the_export(coarse, tmp_pa
 def test_without_dwells_no_dose_and_no_weights(tmp_path):
     problem, plan = small_problem(tmp_path)
     options = DicomOptions(voxel=1 / 0.6, air_kerma=40700.123456789)  # DS of 16 characters
+    (tmp_path / "out").mkdir()
+    (tmp_path / "out" / "rtdose.dcm").write_bytes(b"an earlier run's dose")
     report = export_dicom(problem, plan, tmp_path / "out", options=options)
-    assert not report.dose and not (tmp_path / "out" / "rtdose.dcm").exists()
+    assert not report.dose and not (tmp_path / "out" / "rtdose.dcm").exists()  # not left stale
     rtstruct = pydicom.dcmread(tmp_path / "out" / "rtstruct.dcm")
     rois = {
         r.ROIName: o.RTROIInterpretedType
@@ -579,3 +581,13 @@ def test_set_decimals_writes_the_ds_strings_of_the_rounded_values(tmp_path):
     assert max(len(v) for v in expected) <= 16
     with pytest.raises(ValueError, match="ContourData"):
         set_decimals(Dataset(), "ContourData", [1.0, np.nan])
+
+
+def test_an_organ_named_as_another_structure_of_the_study_is_refused(tmp_path):
+    problem, plan = small_problem(tmp_path)
+    text = Path(problem.source).read_text().replace('"rectum"', '"Obstacle  1"')
+    renamed = tmp_path / "renamed.yaml"
+    renamed.write_text(text)
+    with pytest.raises(InputError, match=r"^organs\[0\]\.name: 'Obstacle  1' is also the ROI"):
+        export_dicom(load_scenario(renamed), plan, tmp_path / "out", options=DicomOptions(voxel=2))
+    assert not (tmp_path / "out").exists()

@@ -17,7 +17,7 @@ import trimesh
 from ribbonplan.channels import plan_channels
 from ribbonplan.cli import main
 from ribbonplan.errors import InputError
-from ribbonplan.exporters import PAST_ENTRY, export_plan
+from ribbonplan.exporters import PAST_ENTRY, ExportOptions, export_plan
 from ribbonplan.exporters import bundle as export_module
 from ribbonplan.exporters.slicer import MARKUPS_SCHEMA
 from ribbonplan.exporters.stl import LUMEN_SIDES, PLANE_GAP, corner_radius, off_the_plane
@@ -297,17 +297,17 @@ def twisted():
     return problem, plan_of(problem, steps)
 
 
-def test_wide_lumens_merge_and_stay_watertight(twisted, tmp_path):
+def test_lumens_merging_across_the_pitch_are_refused(twisted, tmp_path):
+    # Merged neighbouring lumens once exported here (straight channels) but made the implant
+    # "not watertight" on curved ones (implant-fig8, issue 28): no wall is no thin wall, so
+    # --allow-thin-walls does not allow it.
     problem, plan = twisted
     wide = Printing(lumen=3.0)
-    report = export_plan(problem, plan, tmp_path / "wide", wide, allow_thin_walls=True)
-    lumens = load(report, "channels.stl")
-    assert lumens.is_watertight and lumens.body_count == 3  # one merged body per ribbon
-    assert report.walls.between_lumens < 0
-    printed = load(report, "implant_with_channels.stl")
-    assert printed.is_watertight and printed.body_count == 1
-    expected = report.implant_volume - report.removed_volume - report.engraved_volume
-    assert printed.volume == pytest.approx(expected)
+    with pytest.raises(InputError, match=r"^lumen: 3 mm is too wide for the pitch 2.5 mm: "):
+        export_plan(
+            problem, plan, tmp_path / "wide", ExportOptions(printing=wide, allow_thin_walls=True)
+        )
+    assert not (tmp_path / "wide").exists()
 
 
 def test_twisted_channels_follow_the_binormal(twisted, tmp_path):
@@ -332,7 +332,7 @@ def test_failed_export_leaves_the_folder_as_it_was(twisted, tmp_path, monkeypatc
 
     monkeypatch.setattr(export_module, "write_png", broken)
     with pytest.raises(RuntimeError, match="disk full"):
-        export_plan(problem, plan, out, Printing(catheter=1.5, lumen=1.5))
+        export_plan(problem, plan, out, ExportOptions(printing=Printing(catheter=1.5, lumen=1.5)))
     after = {p.relative_to(out): p.read_bytes() for p in out.rglob("*") if p.is_file()}
     assert after == before
     assert [p.name for p in tmp_path.iterdir()] == ["out"]
@@ -359,7 +359,7 @@ def test_unusable_lumen_is_refused_by_the_profile(lumen):
 def test_lumen_wider_than_the_bends_is_an_input_error(twisted, tmp_path):
     problem, plan = twisted
     with pytest.raises(InputError, match=r"^lumen: "):
-        export_plan(problem, plan, tmp_path / "out", Printing(lumen=25.0))
+        export_plan(problem, plan, tmp_path / "out", ExportOptions(printing=Printing(lumen=25.0)))
     assert not (tmp_path / "out").exists()
 
 

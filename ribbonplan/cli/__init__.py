@@ -36,11 +36,11 @@ from collections.abc import Sequence
 from importlib import import_module
 
 from ribbonplan import __version__
-from ribbonplan.errors import InputError, RibbonplanError
+from ribbonplan.errors import InputError, RibbonplanError, printable
 from ribbonplan.io.builtin import builtin_scenarios
 from ribbonplan.limits import WorkLimits, set_work_limits, work_limits
 
-from .common import EXIT_BAD_INPUT, WORK_LIMIT_FLAGS, with_options
+from .common import WORK_LIMIT_FLAGS, exit_code_of, integer, with_options
 
 #: Every command, with its one-line help; ``ribbonplan.cli.<command>`` implements it.
 COMMANDS: dict[str, str] = {
@@ -93,7 +93,7 @@ def _work_limit_arguments(parser: argparse.ArgumentParser) -> None:
     for name, option in WORK_LIMIT_FLAGS.items():
         parser.add_argument(
             option,
-            type=int,
+            type=integer,
             metavar="N",
             default=argparse.SUPPRESS,
             help=f"work limit: most {name.replace('_', ' ')} (default {getattr(defaults, name)})",
@@ -109,11 +109,6 @@ def _set_work_limits(args: argparse.Namespace) -> None:
             raise InputError(option, f"must be a count >= 1, got {value}")
         given[name] = value
     set_work_limits(**given)
-
-
-def one_line(text: str) -> str:
-    """``text`` on one line: line breaks (from names in input files) shown as ``\\n``."""
-    return text.replace("\r", "\\r").replace("\n", "\\n")
 
 
 def _with_flag(error: RibbonplanError, flags: dict[str, str]) -> RibbonplanError:
@@ -140,7 +135,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return args.run(args)
     except RibbonplanError as error:
         shown = _with_flag(error, args.flags)
-        print(f"ribbonplan {args.command}: error: {one_line(str(shown))}", file=sys.stderr)
-        return getattr(error, "exit_code", EXIT_BAD_INPUT)
+        print(f"ribbonplan {args.command}: error: {printable(str(shown))}", file=sys.stderr)
+        return exit_code_of(error)
     finally:
         set_work_limits(**vars(before))

@@ -1,21 +1,32 @@
 """What several commands share: exit codes, the SCENARIO/PLAN arguments, reading a plan that
-belongs to the scenario, checking output paths and number options, the planners' console and
-progress display, and writing a verified plan."""
+belongs to the scenario, every input of a command and the check of its output paths against
+them, number options, the planners' console and progress display, and writing a plan with its
+summary."""
 
 from __future__ import annotations
 
 import argparse
+import math
 import re
+import sys
 from collections.abc import Iterable
 from contextlib import contextmanager
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from ribbonplan.errors import InputError, PlanFormatError, WorkLimitError
+from ribbonplan.checks import DECIMAL
+from ribbonplan.errors import (
+    InputError,
+    LimitsMissedError,
+    PlanFormatError,
+    RibbonplanError,
+    WorkLimitError,
+)
 
 if TYPE_CHECKING:
     from rich.console import Console
 
+    from ribbonplan.evaluation.dose import DoseResult
     from ribbonplan.plans import Plan
     from ribbonplan.problem import Problem
 
@@ -23,6 +34,9 @@ EXIT_OK, EXIT_BAD_INPUT, EXIT_USAGE, EXIT_INVALID_PLAN, EXIT_NOT_SOLVED = 0, 1, 
 EXIT_NOT_PRINTABLE = 5
 EXIT_LIMITS_MISSED = 6
 
+
+#: A whole number as an option writes it.
+INTEGER = re.compile(r"[+-]?\d+", re.ASCII)
 
 #: Width of the output when it goes to a file or a pipe: wide enough that no table is cut.
 PIPED_WIDTH = 1000
@@ -33,6 +47,7 @@ PIPED_WIDTH = 1000
 #: Each command's ``FLAGS`` (:func:`flags_of`) holds those of its own options.
 PARAMETER_FLAGS = {
     "air_kerma": "--air-kerma",
+    "allow_missed_limits": "--allow-missed-limits",
     "allow_thin_walls": "--allow-thin-walls",
     "calibration_date": "--calibration-date",
     "dwells": "--dwells",
@@ -45,6 +60,8 @@ PARAMETER_FLAGS = {
     "min_v100": "--min-v100",
     "obstacles": "--obstacle",
     "organs": "--organ",
+    "patient_id": "--patient-id",
+    "patient_name": "--patient-name",
     "prescription": "--prescription",
     "scheduler": "--scheduler",
     "soft_organs": "--soft-organs",
@@ -69,6 +86,7 @@ WORK_LIMIT_FLAGS = {
     "dose_pairs": "--max-dose-pairs",
     "lp_entries": "--max-lp-entries",
     "starts": "--max-starts",
+    "tg43_points": "--max-tg43-points",
 }
 
 
@@ -84,6 +102,28 @@ def with_options(text: str, flags: dict[str, str]) -> str:
     return text
 
 
+def number(text: str) -> float:
+    """An option's number (argparse's ``type``): a finite one must be written as
+    :data:`ribbonplan.checks.DECIMAL` says, so ``1_0`` or Arabic-Indic digits are refused
+    rather than read as Python reads them; ``nan`` and ``inf`` go on to the library's check,
+    which names the parameter (exit 1)."""
+    value = float(text)
+    if math.isfinite(value) and DECIMAL.fullmatch(text.strip()) is None:
+        raise argparse.ArgumentTypeError(
+            f"not a number: {text!r} (digits, a sign, a point and an exponent only)"
+        )
+    return value
+
+
+def integer(text: str) -> int:
+    """An option's whole number: ASCII digits with an optional sign (argparse's ``type``;
+    ``1_0`` is refused, not read as 10)."""
+    value = int(text)
+    if INTEGER.fullmatch(text.strip()) is None:
+        raise argparse.ArgumentTypeError(f"not a whole number: {text!r} (digits and a sign only)")
+    return value
+
+
 def flags_of(*names: str) -> dict[str, str]:
     """The options of the parameters ``names`` (:data:`PARAMETER_FLAGS`), a command's
     ``FLAGS``."""
@@ -93,8 +133,6 @@ def flags_of(*names: str) -> dict[str, str]:
 def stdout_console() -> Console:
     """A rich console on stdout: the terminal's width on a terminal, else
     :data:`PIPED_WIDTH`, so that tables printed to a file or a pipe are whole."""
-    import sys
-
     from rich.console import Console
 
     return Console(width=None if sys.stdout.isatty() else PIPED_WIDTH)
@@ -108,7 +146,7 @@ def scenario_arguments(parser: argparse.ArgumentParser, plan_file: bool = False)
     if plan_file:
         parser.add_argument("plan", metavar="PLAN", help="plan file (ribbonplan/plan-1 JSON)")
     parser.add_argument(
-        "--channels", type=int, metavar="N", help="replace every ribbon's channel count by N"
+        "--channels", type=integer, metavar="N", help="replace every ribbon's channel count by N"
     )
 
 
@@ -185,35 +223,61 @@ def naming_plan(args: argparse.Namespace):
     return naming_file(args.plan)
 
 
+#: The arguments (``args`` attributes) of the commands that name a file or folder the command
+#: reads, besides SCENARIO (whose meshes :func:`command_inputs` adds): every one is an input
+#: that no output may write over or remove.
+INPUT_ARGUMENTS = ("plan", "dwells", "along_away", "dicom_dir")
+
+
+def command_inputs(args: argparse.Namespace, problem: Problem | None = None) -> list[Path]:
+    """Every file the command of ``args`` reads: the scenario file of ``problem`` and every
+    mesh it names, and each argument of :data:`INPUT_ARGUMENTS` that is given."""
+    from ribbonplan.io.scenario import scenario_files
+
+    inputs = [] if problem is None else list(scenario_files(problem))
+    given = (getattr(args, name, None) for name in INPUT_ARGUMENTS)
+    return inputs + [Path(value) for value in given if value is not None]
+
+
 def check_output(
     args: argparse.Namespace,
-    problem: Problem,
+    problem: Problem | None,
     target: str | Path,
     option: str = "--out",
     *,
     folder: bool = False,
     writes: Iterable[str] = (),
-    extra_inputs: Iterable[str | Path] = (),
 ) -> Path:
-    """Check an output path of a command before any work (``dicom`` and every other command
-    call this): not one of the command's inputs (the scenario file, its meshes, ``args.plan``
-    and any ``extra_inputs``), a file where a file is written and a folder where a folder is,
-    in a writable place. ``folder``: ``target`` is a folder of outputs, ``writes`` the names
-    of its entries (a trailing ``/`` for a folder). See
+    """Check an output path of a command before any work (every command that writes calls
+    this): not one of the command's inputs (:func:`command_inputs`), no input inside a folder
+    entry it replaces, a file where a file is written and a folder where a folder is, in a
+    writable place. ``folder``: ``target`` is a folder of outputs, ``writes`` the names of its
+    entries (a trailing ``/`` for a folder). See
     :func:`ribbonplan.io.files.check_output_path`.
 
     Raises:
         OutputError: naming ``option`` and the problem.
     """
     from ribbonplan.io.files import check_output_path
-    from ribbonplan.io.scenario import scenario_files
 
-    inputs = [*scenario_files(problem), *_plan_inputs(args), *extra_inputs]
+    inputs = command_inputs(args, problem)
     return check_output_path(target, option, folder=folder, inputs=inputs, writes=writes)
 
 
-def _plan_inputs(args: argparse.Namespace) -> list[Path]:
-    return [Path(args.plan)] if getattr(args, "plan", None) else []
+def exit_code_of(error: RibbonplanError) -> int:
+    """The exit code of a command that stopped on ``error``: 6 for organ limits missed
+    (:class:`~ribbonplan.errors.LimitsMissedError`), else 1."""
+    return EXIT_LIMITS_MISSED if isinstance(error, LimitsMissedError) else EXIT_BAD_INPUT
+
+
+def warn_if_missed(result: DoseResult, flags: dict[str, str]) -> None:
+    """A warning on stderr, in the words of ``flags``, when the organ limits left ``result``'s
+    V100 below the least asked for (written with ``--allow-missed-limits``)."""
+    from ribbonplan.evaluation.dose import check_limits_met
+
+    text = check_limits_met(result, allowed=True)
+    if text is not None:
+        print(f"ribbonplan: warning: {with_options(text, flags)}", file=sys.stderr, flush=True)
 
 
 def warn_if_not_printable(problem: Problem, console: Console) -> None:
@@ -264,16 +328,6 @@ def planner_progress(console: Console, enabled: bool):
                 bar.add_task("optimizing", info="")
 
         yield update, on_stage
-
-
-def write_verified(problem: Problem, plan: Plan, path: Path | str, console: Console) -> Plan:
-    """Verify ``plan`` (:func:`ribbonplan.pipeline.mark_failed`), then
-    :func:`write_and_summarise` it; the plan as written."""
-    from ribbonplan.pipeline import mark_failed
-
-    plan = mark_failed(problem, plan)
-    write_and_summarise(plan, path, console)
-    return plan
 
 
 def write_and_summarise(plan: Plan, path: Path | str, console: Console) -> None:

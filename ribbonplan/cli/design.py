@@ -13,20 +13,23 @@ from pathlib import Path
 from ribbonplan import checks
 from ribbonplan.design import DesignOptions, design
 from ribbonplan.design.output import output_names, write_design
+from ribbonplan.evaluation.dose import check_limits_met
 
 from .common import (
     EXIT_OK,
     check_output,
     flags_of,
+    integer,
     load_problem,
     naming_file,
+    number,
     quiet_argument,
     stdout_console,
+    warn_if_missed,
 )
-from .dose import refuse_missed
 
 #: The options of the library parameters its errors may name.
-FLAGS = flags_of("workers", "scheduler")
+FLAGS = flags_of("workers", "scheduler", "allow_missed_limits")
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -37,20 +40,20 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", required=True, type=Path, metavar="DIR", help="output folder")
     parser.add_argument(
         "--seed",
-        type=int,
+        type=integer,
         default=defaults.seed,
         help=f"RRT seed of the first routing start (default {defaults.seed})",
     )
     parser.add_argument(
         "--time-limit",
-        type=float,
+        type=number,
         default=defaults.time_limit,
         metavar="S",
         help=f"RRT seconds per ribbon and start (default {defaults.time_limit:g})",
     )
     parser.add_argument(
         "--workers",
-        type=int,
+        type=integer,
         default=defaults.workers,
         metavar="N",
         help="processes for the candidates and the routing starts (default 1: in this "
@@ -86,8 +89,9 @@ def run(args: argparse.Namespace) -> int:
     say = None if args.quiet else (lambda text: print(f"design: {text}", file=sys.stderr))
     with naming_file(problem.source):
         result = design(problem, options, say)
-        refuse_missed(result.dose, args.allow_missed_limits)
+        check_limits_met(result.dose, args.allow_missed_limits)
         written = write_design(problem, result, args.out)
+    warn_if_missed(result.dose, FLAGS)
     if not args.quiet:
         _summarise(result, written)
     return EXIT_OK

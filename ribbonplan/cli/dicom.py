@@ -14,7 +14,6 @@ from pathlib import Path
 from ribbonplan.dose.dwells import (
     DEFAULT_AIR_KERMA,
     DEFAULT_SOURCE,
-    check_source,
     read_dwell_plan,
 )
 from ribbonplan.dose.grid import dose_grid_axes
@@ -24,6 +23,7 @@ from ribbonplan.exporters.dicom import (
     DEFAULT_MATERIAL_HU,
     DEFAULT_VOXEL,
     DicomOptions,
+    output_names,
 )
 from ribbonplan.exporters.dicom.common import PHANTOM, PHANTOM_NAME
 from ribbonplan.pipeline import InvalidPlanError, export_dicom
@@ -34,9 +34,11 @@ from .common import (
     EXIT_OK,
     check_output,
     flags_of,
+    integer,
     load_plan,
     load_problem,
     naming_plan,
+    number,
     scenario_arguments,
     stdout_console,
 )
@@ -52,6 +54,8 @@ FLAGS = flags_of(
     "material_hu",
     "source_date",
     "machine",
+    "patient_id",
+    "patient_name",
     "lumen",
     "transfer_tube",
     "source",
@@ -87,21 +91,21 @@ def _study_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--voxel",
-        type=float,
+        type=number,
         default=DEFAULT_VOXEL,
         metavar="MM",
         help=f"voxel size of the synthetic CT in mm (default {DEFAULT_VOXEL:g})",
     )
     parser.add_argument(
         "--material-hu",
-        type=int,
+        type=integer,
         default=DEFAULT_MATERIAL_HU,
         metavar="HU",
         help=f"CT number of the printing material in HU (default {DEFAULT_MATERIAL_HU})",
     )
     parser.add_argument(
         "--lumen",
-        type=float,
+        type=number,
         metavar="MM",
         help="lumen diameter in mm of the channel ROIs and the CT's air (default: the "
         "scenario's printing block, else 1.75)",
@@ -112,7 +116,7 @@ def _delivery_arguments(parser: argparse.ArgumentParser) -> None:
     """The afterloader, its transfer tube and the source of a plan without dwell times."""
     parser.add_argument(
         "--transfer-tube",
-        type=float,
+        type=number,
         default=0.0,
         metavar="MM",
         help="transfer tube length in mm, from the afterloader to the entry face, added to the "
@@ -126,7 +130,7 @@ def _delivery_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--air-kerma",
-        type=float,
+        type=number,
         metavar="U",
         help=f"air-kerma strength S_K in U without --dwells (default {DEFAULT_AIR_KERMA:g}; "
         "with --dwells the file's)",
@@ -149,8 +153,8 @@ def run(args: argparse.Namespace) -> int:
     """Verify the plan and write the study; exit 3 (nothing written) when the plan breaks a
     rule, 4 when some ribbons are unsolved (the solved ones are written)."""
     problem = load_problem(args)
-    extra = [] if args.dwells is None else [args.dwells]
-    check_output(args, problem, args.out, folder=True, extra_inputs=extra)
+    writes = output_names(dose=args.dwells is not None)
+    check_output(args, problem, args.out, folder=True, writes=writes)
     plan = load_plan(args, problem, ribbons=False)
     dwells = None
     if args.dwells is not None:
@@ -173,7 +177,6 @@ def run(args: argparse.Namespace) -> int:
         source_date=args.source_date,
         machine=args.machine,
     )
-    check_source(options.source, options.air_kerma)  # before the plan is verified
     console = stdout_console()
     try:
         with naming_plan(args):

@@ -7,7 +7,7 @@ import logging
 import sys
 
 from ribbonplan.errors import InputError
-from ribbonplan.exporters import OUTPUT_NAMES, ThinWallError
+from ribbonplan.exporters import OUTPUT_NAMES, ExportOptions, ThinWallError
 from ribbonplan.pipeline import InvalidPlanError, export
 from ribbonplan.printing import profile_with
 from ribbonplan.schema import Printing
@@ -22,6 +22,7 @@ from .common import (
     load_plan,
     load_problem,
     naming_plan,
+    number,
     scenario_arguments,
     stdout_console,
     with_options,
@@ -48,14 +49,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     ):
         parser.add_argument(
             f"--{name.replace('_', '-')}",
-            type=float,
+            type=number,
             metavar="MM",
             help=f"{what} in mm (default: the scenario's printing block, else "
             f"{getattr(defaults, name):g})",
         )
     parser.add_argument(
         "--transfer-tube",
-        type=float,
+        type=number,
         default=0.0,
         metavar="L",
         help="transfer tube length in mm, from the afterloader to the entry face, added to "
@@ -79,14 +80,12 @@ def run(args: argparse.Namespace) -> int:
     console = stdout_console()
     try:
         with naming_plan(args):
-            exported = export(
-                problem,
-                plan,
-                args.out,
+            options = ExportOptions(
                 printing=printing,
                 allow_thin_walls=args.allow_thin_walls,
                 transfer_tube=args.transfer_tube,
             )
+            exported = export(problem, plan, args.out, options=options)
     except InvalidPlanError as error:
         print_report(error.report, console)
         console.print("nothing exported: the plan breaks the rules above", markup=False)

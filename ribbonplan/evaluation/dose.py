@@ -42,7 +42,7 @@ from ribbonplan.dose.dwells import (
 from ribbonplan.dose.kernel import DwellKernel
 from ribbonplan.dose.optimize import Cap, Optimized, Penalty, Weights, optimize_dwell_times
 from ribbonplan.dose.statistics import D2CC_VOLUME
-from ribbonplan.errors import InputError
+from ribbonplan.errors import InputError, LimitsMissedError
 from ribbonplan.limits import check_work
 from ribbonplan.plans import Plan
 from ribbonplan.problem import Problem
@@ -345,6 +345,29 @@ class DoseResult:
         return self.optimized.binding
 
 
+def check_limits_met(result: DoseResult, allowed: bool = False) -> str | None:
+    """``None`` when the organ limits leave V100 at least ``result.options.min_v100``; else
+    the words naming the binding limits (Gy) and the V100 reached, returned with ``allowed``
+    (a warning to show) and raised without.
+
+    Raises:
+        LimitsMissedError: the limits are missed and not ``allowed``; nothing should be
+            written (``allow_missed_limits`` would write the plan).
+    """
+    if not result.missed:
+        return None
+    v100, least = result.statistics["all"]["V100"], result.options.min_v100
+    limits = {o["name"]: o["limit_D2cc"] for o in result.organs}
+    binding = ", ".join(f"{name} D2cc <= {limits[name]:g} Gy" for name in result.missed)
+    text = f"the organ limits leave V100 at {v100:.1%}, below min_v100 {least:.0%}"
+    text += f"; binding: {binding}"
+    if not allowed:
+        raise LimitsMissedError(
+            "", f"{text} (nothing written; allow_missed_limits writes the plan)"
+        )
+    return text
+
+
 def plan_dose(problem: Problem, plan: Plan, options: DoseOptions | None = None) -> DoseResult:
     """Candidate dwells, their optimized times and the clinic's report of ``plan``'s dose.
 
@@ -359,14 +382,14 @@ def plan_dose(problem: Problem, plan: Plan, options: DoseOptions | None = None) 
     tip = source.tip_offset_mm if options.tip_offset is None else options.tip_offset
     channels = plan_channels(problem, plan, END_RADIUS)
     skeleton = DwellPlan(
-        problem.name,
-        options.source,
-        air_kerma,
-        options.prescription,
-        tuple(candidate_dwells(problem, channels, options.step, tip)),
-        Delivery(options.step, tip, options.min_dwell_time),
-        calibrated,
-        treatment_day(options),
+        scenario=problem.name,
+        source=options.source,
+        air_kerma_strength=air_kerma,
+        prescription=options.prescription,
+        dwells=tuple(candidate_dwells(problem, channels, options.step, tip)),
+        delivery=Delivery(options.step, tip, options.min_dwell_time),
+        calibration=calibrated,
+        treatment_date=treatment_day(options),
     )
     found = structures(problem)
     check_dose_work(found, len(skeleton.dwells))
@@ -377,7 +400,16 @@ def plan_dose(problem: Problem, plan: Plan, options: DoseOptions | None = None) 
     report = dose_report(problem, found, written, channels, doses)
     if options.robustness:
         report["robustness"] = robustness(found, written, channels)
-    return DoseResult(written, optimized, found, doses, report, seconds, options, tuple(channels))
+    return DoseResult(
+        dwells=written,
+        optimized=optimized,
+        structures=found,
+        doses=doses,
+        report=report,
+        seconds=seconds,
+        options=options,
+        channels=tuple(channels),
+    )
 
 
 def check_dose_work(found: Structures, dwells: int) -> None:

@@ -12,9 +12,9 @@ lock on the output folder, so two runs writing the same folder leave the complet
 one of them, never a mixture.
 
 :func:`check_output_path` is every command's check of an output path before any work: not one
-of its inputs, a file where a file is wanted and a folder where a folder is, in a writable
-place. Any :class:`OSError` while writing becomes one :class:`~ribbonplan.errors.OutputError`
-naming the path.
+of its inputs, no input inside a folder entry it replaces (``ct/``, ``slicer/``), a file where
+a file is wanted and a folder where a folder is, in a writable place. Any :class:`OSError`
+while writing becomes one :class:`~ribbonplan.errors.OutputError` naming the path.
 """
 
 from __future__ import annotations
@@ -58,11 +58,14 @@ def write_atomically(target: Path, write: Callable[[Path], object]) -> Path:
 
 
 @contextmanager
-def staged_directory(target: Path) -> Iterator[Path]:
+def staged_directory(target: Path, owned: Iterable[str] = ()) -> Iterator[Path]:
     """Yield a fresh temporary folder (inside ``target`` when it exists, else beside it);
     when the block ends without an error, move its entries into ``target`` (created if
-    missing) under an exclusive lock on ``target``, replacing entries of the same name. On an
-    error the temporary folder is removed and ``target`` is left as it was.
+    missing) under an exclusive lock on ``target``, replacing entries of the same name, and
+    remove the entries named in ``owned`` (those the output may write, a trailing ``/`` for a
+    folder) that this run did not write, so that the folder never mixes two runs (an earlier
+    ``rtdose.dcm`` beside a new plan). On an error the temporary folder is removed and
+    ``target`` is left as it was.
 
     Raises:
         OutputError: ``target`` is a file; an entry would replace a folder by a file or a file
@@ -85,6 +88,9 @@ def staged_directory(target: Path) -> Iterator[Path]:
                 _check_kind(target / entry.name, entry.is_dir(), str(target))
             for entry in entries:
                 _move_in(entry, target / entry.name, staging)
+            written = {entry.name for entry in entries}
+            for name in {name.rstrip("/") for name in owned} - written:
+                _remove(target / name, staging)
 
 
 def check_output_path(
@@ -102,23 +108,22 @@ def check_output_path(
         field: the parameter that named it (the command line: its option), e.g. ``out``, for
             the message.
         folder: ``target`` is a folder of outputs (``export``, ``dose``...), else one file.
-        inputs: the command's input files (scenario, plan, meshes): none may be written over.
+        inputs: every file the command reads (scenario, its meshes, plan, dwell file...):
+            none may be written over, nor lie inside a folder entry the output replaces.
         writes: for a folder, the names of the entries it will write into it (a trailing
-            ``/`` for a folder entry).
+            ``/`` for a folder entry, which replaces the old folder of that name as a whole).
 
     Raises:
         OutputError: naming ``field`` when the target (or an entry it will write) is one of
-            the inputs, is a folder where a file is wanted or a file where a folder is, or
-            lies in a place that cannot be written.
+            the inputs or a folder it replaces holds one, is a folder where a file is wanted
+            or a file where a folder is, or lies in a place that cannot be written.
     """
     target = Path(target)
-    written = [target / name.rstrip("/") for name in writes] if folder else [target]
-    for path in written:
-        for source in inputs:
-            if _same(path, Path(source)):
-                raise OutputError(
-                    field, f"{str(path)!r} is an input of this command ({source}); write elsewhere"
-                )
+    names = list(writes) if folder else []
+    written = [target / name.rstrip("/") for name in names] if folder else [target]
+    replaced = [target / name.rstrip("/") for name in names if name.endswith("/")]
+    for source in inputs:
+        _check_kept(Path(source), written, replaced, field)
     if folder and target.exists() and not target.is_dir():
         raise OutputError(field, f"{str(target)!r} is a file, not a folder")
     if not folder and target.is_dir():
@@ -147,6 +152,20 @@ def remove_stale_staging(where: Path, name: str) -> None:
             shutil.rmtree(entry, ignore_errors=True)
 
 
+def _os_reason(error: OSError, where: Path | str) -> str:
+    """The operating system's words for ``error`` and the path, ``No space left on device
+    (DIR/ct/ct_0001.dcm)``: those of the first error in its chain of causes that has them (a
+    library may wrap the error, pydicom with its whole traceback in the message), else the
+    first line of its message; the path is ``where`` when the error names none."""
+    cause: BaseException | None = error
+    while cause is not None:
+        if isinstance(cause, OSError) and cause.strerror:
+            return f"{cause.strerror} ({cause.filename or error.filename or where})"
+        cause = cause.__cause__
+    text = str(error).strip().splitlines()
+    return f"{text[0] if text else type(error).__name__} ({error.filename or where})"
+
+
 @contextmanager
 def _staging(where: Path, name: str, shown: str) -> Iterator[Path]:
     """A fresh staging folder in ``where`` (made if missing), removed at the end; every
@@ -159,8 +178,7 @@ def _staging(where: Path, name: str, shown: str) -> Iterator[Path]:
         staging = Path(tempfile.mkdtemp(prefix=prefix, dir=where))
         yield staging
     except OSError as error:
-        reason = error.strerror or str(error)
-        raise OutputError(shown, f"cannot write: {reason} ({error.filename or where})") from None
+        raise OutputError(shown, f"cannot write: {_os_reason(error, where)}") from None
     finally:
         if staging is not None:
             shutil.rmtree(staging, ignore_errors=True)
@@ -209,6 +227,44 @@ def _move_in(source: Path, destination: Path, staging: Path) -> None:
         retired = staging / f".old-{destination.name}"
         os.replace(destination, retired)
     os.replace(source, destination)
+
+
+def _remove(path: Path, staging: Path) -> None:
+    """Remove an earlier run's entry ``path`` (a folder by moving it into ``staging``, which
+    is removed with it)."""
+    if path.is_dir() and not path.is_symlink():
+        os.replace(path, staging / f".old-{path.name}")
+    elif path.exists() or path.is_symlink():
+        path.unlink()
+
+
+def _check_kept(source: Path, written: list[Path], replaced: list[Path], field: str) -> None:
+    """Refuse outputs that would write over the input ``source`` (one of ``written`` is it)
+    or remove it (it lies inside one of the ``replaced`` folders)."""
+    for path in written:
+        if _same(path, source):
+            raise OutputError(
+                field, f"{str(path)!r} is an input of this command ({source}); write elsewhere"
+            )
+    for folder in replaced:
+        if _inside(source, folder):
+            raise OutputError(
+                field,
+                f"{str(folder)!r}, a folder this command replaces as a whole, holds an input of "
+                f"this command ({source}); move the input out of it or write elsewhere",
+            )
+
+
+def _inside(path: Path, folder: Path) -> bool:
+    """Whether ``path`` lies in ``folder`` at any depth: by the names given, or once symlinks
+    are followed (of the folders on the way, or of the path itself)."""
+    places = {
+        Path(os.path.abspath(path)),
+        Path(os.path.realpath(path.parent)) / path.name,
+        Path(os.path.realpath(path)),
+    }
+    folders = {Path(os.path.abspath(folder)), Path(os.path.realpath(folder))}
+    return any(place.is_relative_to(where) for place in places for where in folders)
 
 
 def _same(first: Path, second: Path) -> bool:

@@ -47,7 +47,7 @@ from ribbonplan.problem import Problem
 from ribbonplan.status import SOLVED
 
 from ..stl import check_lumen, corner_radius, lumen_mesh
-from .common import PHANTOM, PHANTOM_NAME, Study, write_dataset
+from .common import PHANTOM, PHANTOM_NAME, Study, check_text, write_dataset
 from .ct import DEFAULT_MATERIAL_HU, CTVolume, ct_box, ct_datasets, synthetic_ct
 from .rtdose import rt_dose
 from .rtplan import PlanInputs, SourceFacts, channel_dwells, rt_plan
@@ -60,6 +60,7 @@ __all__ = [
     "DicomReport",
     "check_dwells",
     "export_dicom",
+    "output_names",
 ]
 
 #: Default voxel size of the synthetic CT (mm).
@@ -75,6 +76,12 @@ CT_DIR = "ct"
 RTSTRUCT = "rtstruct.dcm"
 RTPLAN = "rtplan.dcm"
 RTDOSE = "rtdose.dcm"
+
+
+def output_names(dose: bool) -> tuple[str, ...]:
+    """The entries :func:`export_dicom` writes into its folder (``ct/`` replaces an old
+    ``ct/`` as a whole), with ``dose`` (a dwell plan given) the RT Dose too."""
+    return (f"{CT_DIR}/", RTSTRUCT, RTPLAN) + ((RTDOSE,) if dose else ())
 
 
 @dataclass(frozen=True)
@@ -142,7 +149,8 @@ class DicomReport:
 def check_options(options: DicomOptions) -> None:
     """Raise InputError naming the option for a voxel size that is not a finite length > 0,
     a material HU outside :data:`HU_RANGE`, a bad transfer tube length, an air-kerma strength
-    that is not a finite number > 0 or an unknown source."""
+    that is not a finite number > 0, an unknown source, or a patient ID, patient name or
+    machine DICOM cannot hold as given (:func:`~.common.check_text`)."""
     checks.positive(options.voxel, "voxel", "mm")
     low, high = HU_RANGE
     if not low <= options.material_hu <= high:
@@ -153,12 +161,23 @@ def check_options(options: DicomOptions) -> None:
     check_source(options.source, options.air_kerma)
     if options.source_date is not None:
         parse_moment(options.source_date, "source_date")
-    machine = options.machine
-    if not 0 < len(machine) <= 16 or "\\" in machine or not machine.isprintable():
-        raise InputError(
-            "machine",
-            f"must be 1 to 16 printable characters without a backslash, got {machine!r}",
-        )
+    check_text(options.patient_id, "LO", "patient_id")
+    check_text(options.patient_name, "PN", "patient_name")
+    if not check_text(options.machine, "SH", "machine"):
+        raise InputError("machine", "must be 1 to 16 characters, got none")
+
+
+def check_names(problem: Problem) -> None:
+    """Raise InputError naming the scenario's field for a scenario, organ or ribbon name with
+    a backslash, which DICOM would read as two values (its other characters the scenario's
+    schema checks; a name longer than a DICOM value is cut to it)."""
+    file = None if problem.source is None else str(problem.source)
+    named = [("name", problem.name)]
+    named += [(f"organs[{i}].name", organ.name) for i, organ in enumerate(problem.scenario.organs)]
+    named += [(f"ribbons[{i}].name", spec.name) for i, spec in enumerate(problem.ribbons)]
+    for field, name in named:
+        if "\\" in name:
+            raise InputError(field, "has a backslash, which DICOM reads as a second value", file)
 
 
 def export_dicom(
@@ -181,6 +200,7 @@ def export_dicom(
     started = time.perf_counter()
     options = options or DicomOptions()
     check_options(options)
+    check_names(problem)
     lumen = options.lumen or problem.scenario.printing.lumen
     check_lumen(problem, lumen)
     if not any(ribbon.status == SOLVED for ribbon in plan.ribbons):
@@ -267,11 +287,29 @@ def _dose(problem: Problem, dwells: DwellPlan, rtplan: Dataset, study: Study) ->
 
 def _write(datasets: dict[str, Dataset], target: Path) -> int:
     """Write every dataset under its name into ``target``, all or nothing; the bytes written."""
-    with staged_directory(target) as staging:
+    with staged_directory(target, owned=output_names(dose=True)) as staging:
         (staging / CT_DIR).mkdir()
         for name, ds in datasets.items():
             write_dataset(ds, staging / name)
         return sum(path.stat().st_size for path in staging.rglob("*.dcm"))
+
+
+def _check_organ_names(names: list[str], channel_titles: list[str], problem: Problem) -> None:
+    """:class:`InputError` naming ``organs[i].name`` when an organ would share its ROI Name
+    (case and spaces aside, as a planning system may compare them) with another structure
+    of the study (``implant``, ``tumour 1``, ``obstacle 2``, a channel's title)."""
+    every = [_roi_key(name) for name in [*names, *channel_titles]]
+    for i, organ in enumerate(problem.scenario.organs):
+        if every.count(_roi_key(organ.name)) > 1:
+            raise InputError(
+                f"organs[{i}].name",
+                f"{organ.name!r} is also the ROI Name of another structure of the DICOM study "
+                "(the implant, a tumour, an obstacle or a channel); rename the organ",
+            )
+
+
+def _roi_key(name: str) -> str:
+    return " ".join(name.casefold().split())
 
 
 def _rois(problem: Problem, channels: list[Channel], lumen: float) -> list[Roi]:
@@ -287,6 +325,7 @@ def _rois(problem: Problem, channels: list[Channel], lumen: float) -> list[Roi]:
         for i, organ in enumerate(problem.scenario.organs)
     ]
     named += [(f"obstacle {i + 1}", "AVOIDANCE", o.mesh) for i, o in enumerate(problem.obstacles)]
+    _check_organ_names([name for name, _, _ in named], [c.title for c in channels], problem)
     implant = to_manifold(problem.implant.mesh)
     for channel in channels:
         tube = to_manifold(lumen_mesh(channel, lumen, problem.entry))
