@@ -22,7 +22,7 @@ import numpy as np
 
 from ribbonplan.dose.kernel import DwellKernel
 from ribbonplan.dose.optimize import optimize_dwell_times
-from ribbonplan.evaluation.dose import DoseOptions, lp_terms
+from ribbonplan.evaluation.dose import DoseOptions, check_dose_work, lp_terms
 from ribbonplan.evaluation.structures import Structures
 from ribbonplan.geometry.collision import ConvexPieces, pairwise_distances
 from ribbonplan.geometry.ribbon import dwell_vertices
@@ -129,8 +129,11 @@ def choose_groups(
 ) -> tuple[list[Group], list[dict[str, Any]]]:
     """The groups chosen from ``candidates`` (module docstring), at most ``most``, and the
     log of every choice (the candidate, its time and channels, the candidates it pushed out
-    of the pool and those it narrowed). ``kernel`` holds the source and S_K."""
+    of the pool and those it narrowed). ``kernel`` holds the source and S_K; the structures'
+    points times every candidate's dwells are checked against the ``dose_pairs`` work limit
+    first."""
     lines = candidate_lines(candidates, _tip(kernel, options), options.step)
+    check_dose_work(found, len(lines.positions))
     least = problem.scenario.design.channels[0]
     pool = {k: (0, c.lines - 1) for k, c in enumerate(candidates)}  # each one's free lines
     groups: list[Group] = []
