@@ -14,7 +14,6 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from ribbonplan.checks import DECIMAL
 from ribbonplan.errors import (
     InputError,
     LimitsMissedError,
@@ -107,6 +106,8 @@ def number(text: str) -> float:
     :data:`ribbonplan.checks.DECIMAL` says, so ``1_0`` or Arabic-Indic digits are refused
     rather than read as Python reads them; ``nan`` and ``inf`` go on to the library's check,
     which names the parameter (exit 1)."""
+    from ribbonplan.checks import DECIMAL  # numpy: not at --help
+
     value = float(text)
     if math.isfinite(value) and DECIMAL.fullmatch(text.strip()) is None:
         raise argparse.ArgumentTypeError(
