@@ -42,6 +42,10 @@ MIN_LUMEN = 0.1
 #: mm: 0.01 mm, far below any printer or CT and far above the float32 rounding of the booleans
 #: (about 1e-5 mm), where a thinner solid degenerates (no volume, no centre).
 MIN_SIZE = 0.01
+#: The least air-kerma strength S_K (U) of a source on the day of treatment: the shipped
+#: sources are HDR afterloader sources of thousands of U; far below 1 U the dwell times the
+#: LP needs leave its numerical range and it would return no dose at all.
+MIN_AIR_KERMA = 1.0
 
 
 @dataclass(frozen=True)

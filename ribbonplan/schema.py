@@ -22,7 +22,7 @@ from pydantic import (
     model_validator,
 )
 
-from ribbonplan.limits import MIN_LUMEN, MIN_SIZE
+from ribbonplan.limits import MIN_AIR_KERMA, MIN_LUMEN, MIN_SIZE
 from ribbonplan.tolerances import PERPENDICULAR_TOLERANCE
 
 #: A number written as a number: strings such as ``"0.5"`` and booleans are refused.
@@ -286,7 +286,7 @@ class Design(Strict):
         dwell_length: dwell segment length (mm), or its least and most.
         prescription: Gy to the tumours.
         source: the TG-43 source model's id.
-        air_kerma: S_K in U.
+        air_kerma: S_K in U, at least :data:`~ribbonplan.limits.MIN_AIR_KERMA`.
     """
 
     max_ribbons: Annotated[int, Field(ge=1, strict=True)] = 8
@@ -296,7 +296,7 @@ class Design(Strict):
     dwell_length: Positive | tuple[Positive, Positive] = 15.0
     prescription: Positive = 7.0
     source: Name = "vs2000"
-    air_kerma: Positive = 40700.0
+    air_kerma: Annotated[float, Field(ge=MIN_AIR_KERMA, strict=True)] = 40700.0
 
     @model_validator(mode="after")
     def _ranges(self) -> Design:

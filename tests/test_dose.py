@@ -39,7 +39,7 @@ from ribbonplan.dose.statistics import (
 )
 from ribbonplan.errors import InputError
 from ribbonplan.evaluation.coverage import tumour_points
-from ribbonplan.evaluation.dose import candidate_dwells
+from ribbonplan.evaluation.dose import DoseOptions, candidate_dwells, check_options
 from ribbonplan.io.plan import write_plan
 
 
@@ -128,6 +128,7 @@ def test_dwell_file_round_trip(tmp_path, delivered):
         ({"format": "ribbonplan/dwell-2"}, "format"),
         ({"source": "nope"}, "source"),
         ({"air_kerma_strength": -1.0}, "air_kerma_strength"),
+        ({"air_kerma_strength": 1e-300}, "air_kerma_strength: must be a number >= 1 in U"),
         ({"prescription": "7"}, "prescription"),
         ({"dwells": {}}, "dwells"),
         ({"dwells": [{"time": -1.0}]}, r"dwells\[0\].time"),
@@ -149,6 +150,14 @@ def test_dwell_file_validation(change, field):
             document[key] = value
     with pytest.raises(InputError, match=field):
         dwell_plan_from_json(document)
+
+
+def test_a_source_too_weak_to_give_a_dose_is_refused():
+    with pytest.raises(InputError, match=r"^air_kerma: must be a number >= 1 in U, got 1e-300"):
+        check_options(DoseOptions(air_kerma=1e-300))  # the LP would "optimize" it to 0 s
+    decayed = DoseOptions(calibration_date="2016-01-01", treatment_date="2026-01-01")
+    with pytest.raises(InputError, match=r"^treatment_date: the source has decayed to 5.19e-11 U"):
+        check_options(decayed)  # 3653 days of Ir-192 from 40700 U
 
 
 def test_unreadable_dwell_file(tmp_path):

@@ -13,6 +13,7 @@ from datetime import datetime
 
 from ribbonplan import checks
 from ribbonplan.errors import InputError
+from ribbonplan.limits import MIN_AIR_KERMA
 
 SECONDS_PER_DAY = 86400.0
 
@@ -57,6 +58,12 @@ class Calibration:
         return self.air_kerma * 2.0 ** (-self.elapsed_days / self.half_life_days)
 
 
+def check_air_kerma(air_kerma: float, name: str) -> float:
+    """``air_kerma`` (U) as a float, if it is finite and at least :data:`MIN_AIR_KERMA`;
+    else :class:`InputError` naming ``name``."""
+    return checks.at_least(air_kerma, MIN_AIR_KERMA, name, "U")
+
+
 def calibration(
     air_kerma: float, date: str, treatment_date: str, half_life_days: float
 ) -> Calibration:
@@ -78,4 +85,11 @@ def calibration(
             "treatment_date", f"{treatment_date} is before the calibration date {date}"
         )
     checks.positive(half_life_days, "half_life_days", "days")
-    return Calibration(float(air_kerma), str(date), str(treatment_date), float(half_life_days))
+    found = Calibration(float(air_kerma), str(date), str(treatment_date), float(half_life_days))
+    if found.treatment_air_kerma < MIN_AIR_KERMA:
+        raise InputError(
+            "treatment_date",
+            f"the source has decayed to {found.treatment_air_kerma:.3g} U by {treatment_date} "
+            f"({found.elapsed_days:.0f} days after its calibration), below {MIN_AIR_KERMA:g} U",
+        )
+    return found

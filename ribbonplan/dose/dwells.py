@@ -29,7 +29,7 @@ from ribbonplan.limits import check_work
 from ribbonplan.reading import read_data
 
 from .data import load_source, source_ids
-from .decay import Calibration, calibration, parse_moment
+from .decay import Calibration, calibration, check_air_kerma, parse_moment
 from .kernel import DwellKernel
 
 if TYPE_CHECKING:
@@ -200,8 +200,9 @@ class DwellPlan:
 
 def check_source(source: str, air_kerma: float) -> None:
     """:class:`InputError` naming ``air_kerma`` or ``source`` unless the air-kerma
-    strength (U) is a finite number > 0 and ``source`` a shipped source's id."""
-    checks.positive(air_kerma, "air_kerma", "U")
+    strength (U) is finite and at least :data:`~ribbonplan.limits.MIN_AIR_KERMA` and
+    ``source`` a shipped source's id."""
+    check_air_kerma(air_kerma, "air_kerma")
     try:
         load_source(source)
     except InputError as error:
@@ -352,7 +353,10 @@ def dwell_plan_from_json(document: Any, where: str = "dwells") -> DwellPlan:
         raise InputError(
             f"{where}: source", f"unknown source {source!r}; known: {', '.join(source_ids())}"
         )
-    strength = _positive(document.get("air_kerma_strength"), f"{where}: air_kerma_strength")
+    strength = check_air_kerma(
+        _number(document.get("air_kerma_strength"), f"{where}: air_kerma_strength"),
+        f"{where}: air_kerma_strength",
+    )
     prescription = _positive(document.get("prescription"), f"{where}: prescription")
     entries = document.get("dwells")
     if not isinstance(entries, list):

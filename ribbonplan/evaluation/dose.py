@@ -110,7 +110,6 @@ def check_options(options: DoseOptions) -> Calibration | None:
     """:class:`InputError` naming the parameter (``prescription``, ``weights.mucosa``, ...)
     unless every option is usable; the source's calibration, when a date is given."""
     checks.positive(options.prescription, "prescription", "Gy")
-    checks.positive(options.air_kerma, "air_kerma", "U")
     check_source(options.source, options.air_kerma)
     if options.step not in STEPS:
         allowed = ", ".join(f"{s:g}" for s in STEPS)
