@@ -95,25 +95,31 @@ def load_source(source_id: str) -> Source:
     meta = _read_meta(folder / "source.yaml", source_id)
     radial_r, radial_g = _read_radial(folder / "radial_dose.csv", source_id)
     r_cm, theta_deg, table = _read_anisotropy(folder / "anisotropy.csv", source_id)
-    arrays = [radial_r, radial_g, r_cm, theta_deg, table]
-    for array in arrays:
+    for array in (radial_r, radial_g, r_cm, theta_deg, table):
         array.setflags(write=False)
-    return Source(source_id, *meta[:-1], *arrays, meta[-1])
+    return Source(
+        id=source_id,
+        **meta,
+        radial_r_cm=radial_r,
+        radial_g=radial_g,
+        anisotropy_r_cm=r_cm,
+        anisotropy_theta_deg=theta_deg,
+        anisotropy=table,
+    )
 
 
 def _where(source_id: str, file: str) -> str:
     return f"source {source_id}: {file}"
 
 
-def _read_meta(
-    path: Traversable, source_id: str
-) -> tuple[str, str, str, float, float, float, float]:
-    """(name, manufacturer, isotope, half-life in days, Lambda in cGy h^-1 U^-1, L in cm, the
-    capsule's length in cm) from ``source.yaml``."""
+def _read_meta(path: Traversable, source_id: str) -> dict[str, str | float]:
+    """The :class:`Source` fields ``source.yaml`` gives: ``name``, ``manufacturer``,
+    ``isotope``, ``half_life_days``, ``dose_rate_constant`` (Lambda, cGy h^-1 U^-1),
+    ``active_length_cm`` (L) and ``source_length_cm`` (the capsule's length)."""
     where = _where(source_id, "source.yaml")
     try:
         data = yaml.safe_load(path.read_text(encoding="utf-8"))
-        texts = [str(data[key]) for key in ("name", "manufacturer", "isotope")]
+        texts = {key: str(data[key]) for key in ("name", "manufacturer", "isotope")}
         numbers = {
             "half_life_days": float(data["half_life_days"]),
             "dose_rate_constant": float(data["dose_rate_constant"]["value"]),
@@ -134,7 +140,7 @@ def _read_meta(
     for label, value in numbers.items():
         if not math.isfinite(value) or value <= 0:
             raise InputError(f"{where}: {label}", f"must be a positive number, got {value}")
-    return (*texts, *numbers.values())
+    return {**texts, **numbers}
 
 
 def _read_rows(path: Traversable, where: str) -> list[list[str]]:

@@ -365,14 +365,14 @@ def dwell_plan_from_json(document: Any, where: str = "dwells") -> DwellPlan:
     dwells = tuple(_dwell(entry, f"{where}: dwells[{i}]") for i, entry in enumerate(entries))
     _check_unique(dwells, where)
     return DwellPlan(
-        str(document.get("scenario", "")),
-        source,
-        strength,
-        prescription,
-        dwells,
-        _delivery(document.get("delivery"), f"{where}: delivery"),
-        _calibration(document.get("calibration"), f"{where}: calibration", strength),
-        _treatment_date(document.get("treatment_date"), f"{where}: treatment_date"),
+        scenario=str(document.get("scenario", "")),
+        source=source,
+        air_kerma_strength=strength,
+        prescription=prescription,
+        dwells=dwells,
+        delivery=_delivery(document.get("delivery"), f"{where}: delivery"),
+        calibration=_calibration(document.get("calibration"), f"{where}: calibration", strength),
+        treatment_date=_treatment_date(document.get("treatment_date"), f"{where}: treatment_date"),
     )
 
 

@@ -122,11 +122,11 @@ def plan_dose_grid(
     limits (:func:`dose_grid_axes`, which names ``dwells_field``)."""
     axes, spacing = dose_grid_axes(problem, dwells, spacing, dwells_field)
     active = DwellPlan(
-        dwells.scenario,
-        dwells.source,
-        dwells.air_kerma_strength,
-        dwells.prescription,
-        tuple(d for d in dwells.dwells if d.time > 0),
+        scenario=dwells.scenario,
+        source=dwells.source,
+        air_kerma_strength=dwells.air_kerma_strength,
+        prescription=dwells.prescription,
+        dwells=tuple(d for d in dwells.dwells if d.time > 0),
     )
     points = grid_points(axes)
     dose = dose_at(points, active)

@@ -221,17 +221,17 @@ def export_dicom(
     size = _write(datasets, Path(out_dir))
     setup = rtplan.ApplicationSetupSequence[0]
     return DicomReport(
-        Path(out_dir),
-        tuple(Path(out_dir) / name for name in datasets),
-        volume.shape,
-        len(rois),
-        sum(len(item.ContourSequence) for item in structures.ROIContourSequence),
-        len(channels),
-        sum(len(c.BrachyControlPointSequence) for c in setup.ChannelSequence),
-        dwells is not None,
-        time.perf_counter() - started,
-        size,
-        tuple(r.name for r in plan.ribbons if r.status != SOLVED),
+        out_dir=Path(out_dir),
+        files=tuple(Path(out_dir) / name for name in datasets),
+        ct_shape=volume.shape,
+        rois=len(rois),
+        contours=sum(len(item.ContourSequence) for item in structures.ROIContourSequence),
+        channels=len(channels),
+        control_points=sum(len(c.BrachyControlPointSequence) for c in setup.ChannelSequence),
+        dose=dwells is not None,
+        seconds=time.perf_counter() - started,
+        bytes=size,
+        skipped=tuple(r.name for r in plan.ribbons if r.status != SOLVED),
     )
 
 

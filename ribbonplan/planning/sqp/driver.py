@@ -199,7 +199,9 @@ def optimize(
     inputs = input_ribbons(problem, initial)
     distance = sqp_distance(problem.clearance, settings.margin)
     world = CollisionWorld(problem, distance, settings.distance_cutoff)
-    driver = _Driver(problem, settings, world, inputs, started)
+    driver = _Driver(
+        problem=problem, settings=settings, world=world, inputs=inputs, started=started
+    )
     present = [r for r, ribbon in enumerate(inputs) if ribbon.status == SOLVED]
     run = _simultaneous if settings.mode == "simultaneous" else _sequential
     carried = [_carried(given) for given in initial or [None] * len(inputs)]
