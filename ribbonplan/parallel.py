@@ -12,6 +12,7 @@ picklable (a module-level function and plain data).
 
 from __future__ import annotations
 
+import multiprocessing
 import os
 from collections.abc import Callable, Iterable
 from concurrent.futures import ProcessPoolExecutor, as_completed
@@ -66,7 +67,9 @@ def map_ordered(
         function: a picklable function of one item.
         items: the tasks' inputs.
         workers: processes on this machine, at most :func:`available_cores` (the default);
-            1 runs every task in this process. Ignored with ``scheduler``.
+            1 runs every task in this process, as does a daemonic process (a worker of a
+            :class:`multiprocessing.Pool`, which may start no processes of its own). Ignored
+            with ``scheduler``.
         scheduler: address of a Dask scheduler to send the tasks to instead.
         on_result: called as ``on_result(index, result)`` as each task finishes (in the
             order they finish).
@@ -81,7 +84,7 @@ def map_ordered(
     if scheduler is not None:
         return _map_on_dask(function, items, scheduler, done)
     workers = check_workers(workers)
-    if workers == 1 or len(items) <= 1:
+    if workers == 1 or len(items) <= 1 or multiprocessing.current_process().daemon:
         results = []
         for index, item in enumerate(items):
             results.append(function(item))

@@ -4,6 +4,7 @@ processes, on a Dask LocalCluster) and ``plan --starts K`` (:mod:`ribbonplan.sta
 from __future__ import annotations
 
 import json
+import multiprocessing
 import time
 from pathlib import Path
 
@@ -55,6 +56,17 @@ def test_map_ordered_keeps_the_items_order(workers, tmp_path):
     )
     assert results == [0, 1, 4, 9, 16]
     assert finished == ([1, 2, 3, 4, 0] if workers == 2 else [0, 1, 2, 3, 4])
+
+
+def squares_in_a_worker(count: int) -> list[int]:
+    """:func:`parallel.map_ordered` of :func:`square` with two workers, called in a daemonic
+    worker of a multiprocessing pool (which may start no processes)."""
+    return parallel.map_ordered(square, range(count), workers=2)
+
+
+def test_map_ordered_in_a_daemonic_worker_runs_in_it():
+    with multiprocessing.Pool(1) as pool:
+        assert pool.map(squares_in_a_worker, [4]) == [[0, 1, 4, 9]]
 
 
 def test_map_ordered_on_a_dask_cluster(cluster):
