@@ -6,6 +6,7 @@ import pytest
 
 from ribbonplan.exporters import export_plan
 from ribbonplan.io.scenario import load_scenario
+from ribbonplan.limits import set_work_limits, work_limits
 from ribbonplan.testing import implant_fig8_plan
 
 
@@ -21,3 +22,11 @@ def exported(fig8, tmp_path_factory):
     """The export of ``fig8`` with the scenario's (default) printing profile."""
     problem, plan = fig8
     return export_plan(problem, plan, tmp_path_factory.mktemp("export") / "fig8")
+
+
+@pytest.fixture()
+def limits():
+    """Restores the work limits a test changes (yields :func:`set_work_limits`)."""
+    before = work_limits()
+    yield set_work_limits
+    set_work_limits(**vars(before))

@@ -19,10 +19,12 @@ from ribbonplan.errors import OutputError, ScenarioError
 from ribbonplan.io.files import check_output_path, staged_directory, write_atomically
 from ribbonplan.io.plan import plan_to_dict, read_plan, write_plan
 from ribbonplan.io.scenario import load_scenario, resolve_scenario_path
-from ribbonplan.limits import MAX_NESTING, set_work_limits, work_limits
+from ribbonplan.limits import MAX_NESTING, work_limits
 from ribbonplan.planning.sqp import optimize
 from ribbonplan.status import NOT_RUN
 from ribbonplan.testing import plan_of, steps_to_entry
+
+from .commands import one_error
 
 
 @pytest.fixture(scope="module")
@@ -35,24 +37,6 @@ def files(tmp_path_factory):
     plan = plan_of(problem, [steps_to_entry(problem, spec) for spec in problem.ribbons])
     write_plan(plan, folder / "p.json")
     return folder
-
-
-@pytest.fixture()
-def limits():
-    """Restores the work limits a test changes."""
-    before = work_limits()
-    yield set_work_limits
-    set_work_limits(**vars(before))
-
-
-def one_error(capsys, *argv: str) -> str:
-    """Run the command line in-process: it must exit 1 with exactly one line on stderr."""
-    code = main([str(arg) for arg in argv])
-    err = capsys.readouterr().err
-    lines = err.strip().splitlines()
-    assert code == 1, err
-    assert len(lines) == 1 and "Traceback" not in err, err
-    return lines[0]
 
 
 def plan_data(files: Path) -> dict:

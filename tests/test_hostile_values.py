@@ -28,6 +28,8 @@ from ribbonplan.testing import plan_of, steps_to_entry
 from ribbonplan.tolerances import VERIFY_SAMPLE_SPACING
 from ribbonplan.verifier import _longest_swept_step, _swept_steps
 
+from .commands import one_error
+
 
 @pytest.fixture(scope="module")
 def files(tmp_path_factory):
@@ -39,16 +41,6 @@ def files(tmp_path_factory):
     plan = plan_of(problem, [steps_to_entry(problem, spec) for spec in problem.ribbons])
     write_plan(plan, folder / "p.json")
     return folder
-
-
-def one_error(capsys, *argv: str) -> str:
-    """Run the command line in-process: it must exit 1 with exactly one line on stderr."""
-    code = main([str(arg) for arg in argv])
-    err = capsys.readouterr().err
-    lines = err.strip().splitlines()
-    assert code == 1, err
-    assert len(lines) == 1 and "Traceback" not in err, err
-    return lines[0]
 
 
 def snapshot(folder: Path) -> dict[str, bytes]:

@@ -22,9 +22,10 @@ from ribbonplan.dose.kernel import BLOCK_PAIRS, DwellKernel
 from ribbonplan.errors import InputError, WorkLimitError
 from ribbonplan.io.plan import write_plan
 from ribbonplan.io.scenario import load_scenario, resolve_scenario_path
-from ribbonplan.limits import set_work_limits, work_limits
 from ribbonplan.starts import check_starts
 from ribbonplan.testing import plan_of, steps_to_entry
+
+from .commands import one_error
 
 CORES = parallel.available_cores()
 
@@ -45,24 +46,6 @@ def files(tmp_path_factory):
     )
     assert main(["dose", str(scenario), str(folder / "p.json"), "--out", str(folder / "dose")]) == 0
     return folder
-
-
-@pytest.fixture()
-def limits():
-    """Restores the work limits a test changes."""
-    before = work_limits()
-    yield set_work_limits
-    set_work_limits(**vars(before))
-
-
-def one_error(capsys, *argv: object) -> str:
-    """Run the command line in-process: exit 1 and exactly one line on stderr, no traceback."""
-    code = main([str(arg) for arg in argv])
-    err = capsys.readouterr().err
-    lines = err.strip().splitlines()
-    assert code == 1, err
-    assert len(lines) == 1 and "Traceback" not in err, err
-    return lines[0]
 
 
 def earlier(folder: Path) -> dict[str, bytes]:
