@@ -222,7 +222,8 @@ def main() -> None:
                 inputs += 1
                 for cmd, outcome, note in runs:
                     counts[cmd, outcome] += 1
-                    if note and len(notes) < 20:
+                    kept = [n for n in notes if n.startswith(outcome)]
+                    if note and len(kept) < (5 if outcome == "harness" else 20):
                         notes.append(f"{outcome}: {note}")
                 if inputs % 500 == 0:
                     print(f"{inputs} inputs: {_totals(counts)}", flush=True)

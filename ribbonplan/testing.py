@@ -6,6 +6,7 @@ Lengths are millimetres, angles radians.
 
 from __future__ import annotations
 
+import copy
 import math
 from collections.abc import Callable
 
@@ -147,7 +148,7 @@ def _random_value(rng, like: object) -> object:
     of an integer)."""
     finite = isinstance(like, int | float) and not isinstance(like, bool) and math.isfinite(like)
     if not finite or rng.random() < 0.5:
-        return rng.choice(HOSTILE_VALUES)
+        return copy.deepcopy(rng.choice(HOSTILE_VALUES))  # a later mutation may change it
     choice = rng.randrange(4)
     if choice == 0:
         return like * 10.0 ** rng.randint(-12, 12)
@@ -162,8 +163,6 @@ def mutate_data(data: object, rng) -> object:
     """A copy of JSON-like ``data`` with one to three random mutations (``rng``: a
     :class:`random.Random`): a value replaced, a key deleted or added, a list item duplicated
     or dropped, a value wrapped in deep nesting."""
-    import copy
-
     data = copy.deepcopy(data)
     for _ in range(rng.randint(1, 3)):
         path = rng.choice(_nodes(data))
@@ -177,7 +176,7 @@ def mutate_data(data: object, rng) -> object:
         if action == 0 and isinstance(parent, dict):
             del parent[key]
         elif action == 1 and isinstance(parent, dict):
-            parent[f"unknown_{rng.randrange(100)}"] = rng.choice(HOSTILE_VALUES)
+            parent[f"unknown_{rng.randrange(100)}"] = copy.deepcopy(rng.choice(HOSTILE_VALUES))
         elif action == 2 and isinstance(parent, list):
             parent.insert(key, copy.deepcopy(value))
         elif action == 3 and isinstance(parent, list):

@@ -5,6 +5,7 @@ package's own errors. ``benchmarks/fuzz.py`` is the long campaign through every 
 
 from __future__ import annotations
 
+import copy
 import random
 
 import pytest
@@ -17,7 +18,14 @@ from ribbonplan.io.builtin import builtin_scenarios
 from ribbonplan.io.plan import check_plan_scenario, plan_to_dict, read_plan
 from ribbonplan.io.scenario import load_scenario, resolve_scenario_path
 from ribbonplan.limits import set_work_limits, work_limits
-from ribbonplan.testing import implant_fig8_plan, mutated_file_bytes, plan_of, steps_to_entry
+from ribbonplan.testing import (
+    HOSTILE_VALUES,
+    implant_fig8_plan,
+    mutate_data,
+    mutated_file_bytes,
+    plan_of,
+    steps_to_entry,
+)
 from ribbonplan.verifier import verify_plan
 
 #: Built-in scenarios whose valid mutations load in well under 0.1 s.
@@ -88,3 +96,11 @@ def test_mutated_plans_give_only_our_errors(tmp_path, plans, small_sweeps, seed,
             verify_plan(problem, plan)
     except RibbonplanError as error:
         assert isinstance(error, InputError) and error.problem
+
+
+def test_mutations_never_change_the_hostile_values_they_insert():
+    before = copy.deepcopy(HOSTILE_VALUES)
+    rng = random.Random(0)
+    for _ in range(3000):  # a call's later mutations may edit inside what its first inserted
+        mutate_data({"a": [1, {"b": 2.0}], "c": "x"}, rng)
+    assert before == HOSTILE_VALUES
