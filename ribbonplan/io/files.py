@@ -223,19 +223,23 @@ def _pause_if_asked() -> None:
 
 
 def _move_in(source: Path, destination: Path, staging: Path) -> None:
-    if destination.is_dir() and not destination.is_symlink():
-        retired = staging / f".old-{destination.name}"
-        os.replace(destination, retired)
+    _retire_folder(destination, staging)
     os.replace(source, destination)
 
 
 def _remove(path: Path, staging: Path) -> None:
-    """Remove an earlier run's entry ``path`` (a folder by moving it into ``staging``, which
-    is removed with it)."""
-    if path.is_dir() and not path.is_symlink():
-        os.replace(path, staging / f".old-{path.name}")
-    elif path.exists() or path.is_symlink():
+    """Remove an earlier run's entry ``path``."""
+    if not _retire_folder(path, staging) and (path.exists() or path.is_symlink()):
         path.unlink()
+
+
+def _retire_folder(path: Path, staging: Path) -> bool:
+    """Move ``path``, when it is a folder (not a symlink to one), into ``staging``, which is
+    removed with it; whether it was one."""
+    if not path.is_dir() or path.is_symlink():
+        return False
+    os.replace(path, staging / f".old-{path.name}")
+    return True
 
 
 def _check_kept(source: Path, written: list[Path], replaced: list[Path], field: str) -> None:
