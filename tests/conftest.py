@@ -5,9 +5,10 @@ from __future__ import annotations
 import pytest
 
 from ribbonplan.exporters import export_plan
-from ribbonplan.io.scenario import load_scenario
+from ribbonplan.io.plan import write_plan
+from ribbonplan.io.scenario import load_scenario, resolve_scenario_path
 from ribbonplan.limits import set_work_limits, work_limits
-from ribbonplan.testing import implant_fig8_plan
+from ribbonplan.testing import implant_fig8_plan, plan_of, steps_to_entry
 
 
 @pytest.fixture(scope="module")
@@ -30,3 +31,15 @@ def limits():
     before = work_limits()
     yield set_work_limits
     set_work_limits(**vars(before))
+
+
+@pytest.fixture(scope="module")
+def files(tmp_path_factory):
+    """A folder with no-obstacle's scenario (``s.yaml``) and a valid plan of it (``p.json``)."""
+    folder = tmp_path_factory.mktemp("files")
+    scenario = folder / "s.yaml"
+    scenario.write_text(resolve_scenario_path("no-obstacle").read_text())
+    problem = load_scenario(scenario)
+    plan = plan_of(problem, [steps_to_entry(problem, spec) for spec in problem.ribbons])
+    write_plan(plan, folder / "p.json")
+    return folder

@@ -17,26 +17,13 @@ import yaml
 from ribbonplan.cli import main
 from ribbonplan.errors import OutputError, ScenarioError
 from ribbonplan.io.files import check_output_path, staged_directory, write_atomically
-from ribbonplan.io.plan import plan_to_dict, read_plan, write_plan
+from ribbonplan.io.plan import plan_to_dict, read_plan
 from ribbonplan.io.scenario import load_scenario, resolve_scenario_path
 from ribbonplan.limits import MAX_NESTING, work_limits
 from ribbonplan.planning.sqp import optimize
 from ribbonplan.status import NOT_RUN
-from ribbonplan.testing import plan_of, steps_to_entry
 
 from .commands import one_error
-
-
-@pytest.fixture(scope="module")
-def files(tmp_path_factory):
-    """A folder with no-obstacle's scenario (``s.yaml``) and a valid plan of it (``p.json``)."""
-    folder = tmp_path_factory.mktemp("hostile")
-    scenario = folder / "s.yaml"
-    scenario.write_text(resolve_scenario_path("no-obstacle").read_text())
-    problem = load_scenario(scenario)
-    plan = plan_of(problem, [steps_to_entry(problem, spec) for spec in problem.ribbons])
-    write_plan(plan, folder / "p.json")
-    return folder
 
 
 def plan_data(files: Path) -> dict:

@@ -21,26 +21,13 @@ from ribbonplan.cli import main
 from ribbonplan.errors import InputError, WorkLimitError
 from ribbonplan.exporters.dicom.common import CHARACTER_SET, check_text
 from ribbonplan.geometry.ribbon import sweep_counts
-from ribbonplan.io.plan import read_plan, write_plan
+from ribbonplan.io.plan import read_plan
 from ribbonplan.io.scenario import load_scenario, resolve_scenario_path
 from ribbonplan.limits import MIN_SIZE, check_work, set_work_limits, work_limits
-from ribbonplan.testing import plan_of, steps_to_entry
 from ribbonplan.tolerances import VERIFY_SAMPLE_SPACING
 from ribbonplan.verifier import _longest_swept_step, _swept_steps
 
 from .commands import one_error
-
-
-@pytest.fixture(scope="module")
-def files(tmp_path_factory):
-    """A folder with no-obstacle's scenario (``s.yaml``) and a valid plan of it (``p.json``)."""
-    folder = tmp_path_factory.mktemp("hostile-values")
-    scenario = folder / "s.yaml"
-    scenario.write_text(resolve_scenario_path("no-obstacle").read_text())
-    problem = load_scenario(scenario)
-    plan = plan_of(problem, [steps_to_entry(problem, spec) for spec in problem.ribbons])
-    write_plan(plan, folder / "p.json")
-    return folder
 
 
 def snapshot(folder: Path) -> dict[str, bytes]:
