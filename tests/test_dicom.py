@@ -31,9 +31,15 @@ from ribbonplan.dose.grid import plan_dose_grid
 from ribbonplan.errors import InputError
 from ribbonplan.evaluation.dose import candidate_dwells
 from ribbonplan.exporters.dicom import DicomOptions, check_dwells, export_dicom
-from ribbonplan.exporters.dicom.common import decimals, set_decimals, write_dataset
+from ribbonplan.exporters.dicom.common import (
+    CT_IMAGE_STORAGE,
+    decimal_bytes,
+    decimals,
+    referenced,
+)
 from ribbonplan.exporters.dicom.ct import AIR_HU, DEFAULT_MATERIAL_HU, WATER_HU
 from ribbonplan.exporters.dicom.sections import _chain, _cycles, section_loops
+from ribbonplan.exporters.dicom.structures import CLOSED_PLANAR, Roi, _contours, _image_reference
 from ribbonplan.exporters.stl import corner_radius
 from ribbonplan.io.plan import write_plan
 from ribbonplan.io.scenario import load_scenario
@@ -566,21 +572,51 @@ def test_the_vectorised_loops_are_the_loops_the_walk_finds():
     assert _cycles(np.array([[0, 1], [1, 2]]), 3) is None  # a path, not a cycle
 
 
-def test_set_decimals_writes_the_ds_strings_of_the_rounded_values(tmp_path):
+def test_decimal_bytes_are_the_ds_strings_of_the_rounded_values():
     values = np.array([[-12.34567, 0.00004, 100.0], [-0.0, 1e-4, 2.5e9 + 0.12345]])
-    ds = Dataset()
-    ds.SOPClassUID, ds.SOPInstanceUID = "1.2.840.10008.5.1.4.1.1.481.3", "1.2.3.4"
-    item = Dataset()
-    set_decimals(item, "ContourData", values)
-    ds.ROIContourSequence = [Dataset()]
-    ds.ROIContourSequence[0].ContourSequence = [item]
-    write_dataset(ds, tmp_path / "rs.dcm")
-    back = pydicom.dcmread(tmp_path / "rs.dcm").ROIContourSequence[0].ContourSequence[0]
+    text = decimal_bytes("ContourData", values)
     expected = [str(pydicom.valuerep.DS(v)) for v in decimals(values)]
-    assert [str(v) for v in back.ContourData] == expected == [str(v) for v in item.ContourData]
-    assert max(len(v) for v in expected) <= 16
+    assert text.decode().rstrip().split("\\") == expected
+    assert len(text) % 2 == 0 and max(len(v) for v in expected) <= 16
     with pytest.raises(ValueError, match="ContourData"):
-        set_decimals(Dataset(), "ContourData", [1.0, np.nan])
+        decimal_bytes("ContourData", [1.0, np.nan])
+
+
+def encoded(item: Dataset) -> bytes:
+    """``item`` as pydicom writes it in Implicit VR Little Endian."""
+    buffer = pydicom.filebase.DicomBytesIO()
+    buffer.is_little_endian, buffer.is_implicit_VR = True, True
+    pydicom.filewriter.write_dataset(buffer, item)
+    return buffer.getvalue()
+
+
+def test_contours_encoded_at_once_are_the_bytes_pydicom_writes():
+    """The structure set's contours, encoded as bytes, equal pydicom's own encoding of the
+    same contours built as datasets, and read back as them."""
+    mesh = trimesh.creation.box((10.0, 8.0, 6.0))
+    heights = np.array([-2.0, 0.0, 2.5])
+    uids = ["1.2.3.4", "1.2.3.45", "1.2.3.456"]
+    roi = Roi(number=3, name="implant", kind="BRACHY_SRC_APP", mesh=mesh)
+    item, count = _contours(roi, [_image_reference(uid) for uid in uids], heights)
+    expected = Dataset()
+    expected.ROIDisplayColor, expected.ReferencedROINumber = [200, 200, 200], 3
+    contours = []
+    for k, xy in section_loops(mesh, heights):
+        contour = Dataset()
+        contour.ContourImageSequence = [referenced(CT_IMAGE_STORAGE, uids[k])]
+        contour.ContourGeometricType = "CLOSED_PLANAR"
+        contour.NumberOfContourPoints = len(xy)
+        contour.ContourNumber = len(contours) + 1
+        contour.ContourData = decimals(np.column_stack([-xy, np.full(len(xy), heights[k])]))
+        contours.append(contour)
+    expected.ContourSequence = contours
+    assert count == len(contours) == 3
+    assert encoded(item) == encoded(expected)
+    assert item.get_item(0x30060040).is_raw  # written as our bytes, not re-encoded
+    assert CLOSED_PLANAR.endswith(b"CLOSED_PLANAR ")
+    back = item.ContourSequence  # the raw sequence parsed
+    assert [c.ContourData for c in back] == [c.ContourData for c in contours]
+    assert back[2].ContourImageSequence[0].ReferencedSOPInstanceUID == uids[2]
 
 
 def test_an_organ_named_as_another_structure_of_the_study_is_refused(tmp_path):

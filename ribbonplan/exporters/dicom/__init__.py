@@ -212,7 +212,7 @@ def export_dicom(
     study = Study(options.patient_id, options.patient_name, problem.name)
     rois = _rois(problem, channels, lumen)
     volume, images = _ct(rois, options, study)
-    structures = structure_set(rois, images, volume.axis(2), study)
+    structures, contours = structure_set(rois, images, volume.axis(2), study)
     rtplan = rt_plan(_plan_inputs(problem, channels, rois, dwells, options, structures), study)
     datasets = {f"{CT_DIR}/ct_{k + 1:04d}.dcm": image for k, image in enumerate(images)}
     datasets |= {RTSTRUCT: structures, RTPLAN: rtplan}
@@ -225,7 +225,7 @@ def export_dicom(
         files=tuple(Path(out_dir) / name for name in datasets),
         ct_shape=volume.shape,
         rois=len(rois),
-        contours=sum(len(item.ContourSequence) for item in structures.ROIContourSequence),
+        contours=contours,
         channels=len(channels),
         control_points=sum(len(c.BrachyControlPointSequence) for c in setup.ChannelSequence),
         dose=dwells is not None,

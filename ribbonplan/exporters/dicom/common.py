@@ -21,15 +21,19 @@ separator), no control character, no leading or trailing space and DICOM's lengt
 from __future__ import annotations
 
 import datetime
+import struct
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 from numpy.typing import ArrayLike
-from pydicom.charset import default_encoding
+from pydicom import filewriter
+from pydicom.charset import convert_encodings, default_encoding
 from pydicom.datadict import tag_for_keyword
 from pydicom.dataelem import RawDataElement
 from pydicom.dataset import Dataset, FileMetaDataset
+from pydicom.filebase import DicomBytesIO
+from pydicom.filereader import read_dataset
 from pydicom.tag import Tag
 from pydicom.uid import PYDICOM_IMPLEMENTATION_UID, ImplicitVRLittleEndian, generate_uid
 from pydicom.valuerep import MAX_VALUE_LEN, DSfloat
@@ -61,6 +65,9 @@ PN_GROUP_LENGTH = 64
 PN_GROUPS = 3
 PN_COMPONENTS = 5
 
+#: The tag (FFFE,E000) that starts a sequence item, little endian.
+ITEM_TAG = b"\xfe\xff\x00\xe0"
+
 #: Series numbers, one per object.
 SERIES_NUMBERS = {"CT": 1, "RTSTRUCT": 2, "RTPLAN": 3, "RTDOSE": 4}
 
@@ -81,14 +88,10 @@ def _rounded(values: ArrayLike) -> np.ndarray:
     return np.round(np.asarray(values, dtype=float).ravel(), DS_DECIMALS) + 0.0
 
 
-def set_decimals(item: Dataset, keyword: str, values: ArrayLike) -> None:
-    """Set the DS attribute ``keyword`` of the sequence item ``item`` to the flat ``values``
-    as :func:`decimals` rounds them, encoded at once: the strings pydicom writes for those
-    floats (``repr``), joined by backslashes and padded to even length, as a raw element of
-    the Implicit VR Little Endian :func:`write_dataset` writes. ``item`` is marked as of that
-    encoding so that pydicom writes the bytes as they are (reading the attribute back parses
-    them into DS values). A contour of thousands of points then costs one element, not one
-    DS object per number.
+def decimal_bytes(keyword: str, values: ArrayLike) -> bytes:
+    """The value of a DS attribute (``keyword``, for the error) of the flat ``values`` as
+    :func:`decimals` rounds them: the strings pydicom writes for those floats (``repr``),
+    joined by backslashes and padded to even length.
 
     Raises:
         ValueError: a value is not finite or not under :data:`DS_LIMIT` in magnitude.
@@ -96,11 +99,72 @@ def set_decimals(item: Dataset, keyword: str, values: ArrayLike) -> None:
     rounded = _rounded(values)
     if not np.all(np.abs(rounded) < DS_LIMIT):
         raise ValueError(f"{keyword}: a value is not finite or not under {DS_LIMIT:g}")
-    text = "\\".join(map(repr, rounded.tolist()))
-    value = text.encode("ascii") + b" " * (len(text) % 2)
+    return _even("\\".join(map(repr, rounded.tolist())).encode("ascii"), b" ")
+
+
+def encoded_element(keyword: str, value: bytes) -> bytes:
+    """The data element ``keyword`` of the (even-length, already padded) ``value`` in
+    Implicit VR Little Endian: group, element, 4-byte length, value."""
+    tag = tag_for_keyword(keyword)
+    return struct.pack("<HHI", tag >> 16, tag & 0xFFFF, len(value)) + value
+
+
+def encoded_text(keyword: str, text: str) -> bytes:
+    """The element ``keyword`` of a text value (CS, IS) of ASCII ``text``, padded with a
+    space to even length."""
+    return encoded_element(keyword, _even(text.encode("ascii"), b" "))
+
+
+def encoded_uid(keyword: str, uid: str) -> bytes:
+    """The element ``keyword`` of the UID ``uid``, padded with a NUL to even length."""
+    return encoded_element(keyword, _even(uid.encode("ascii"), b"\0"))
+
+
+def encoded_sequence(keyword: str, items: list[bytes]) -> bytes:
+    """The sequence element ``keyword`` of the encoded ``items`` (each the concatenated
+    elements of one item, in tag order), with defined lengths as pydicom writes them."""
+    body = b"".join(ITEM_TAG + struct.pack("<I", len(item)) + item for item in items)
+    return encoded_element(keyword, body)
+
+
+def set_raw_sequence(item: Dataset, keyword: str, items: list[bytes]) -> None:
+    """Set the sequence ``keyword`` of the sequence item ``item`` to the encoded ``items``
+    (:func:`encoded_sequence`) as one raw element of the Implicit VR Little Endian
+    :func:`write_dataset` writes. ``item`` is marked as of that encoding so that pydicom
+    writes the bytes as they are (with :func:`keep_raw_elements` on the top-level dataset);
+    reading the attribute back parses the items. Thousands of contours then cost one
+    element, not a dataset each."""
+    body = encoded_sequence(keyword, items)[8:]
     tag = Tag(tag_for_keyword(keyword))
-    item[tag] = RawDataElement(tag, "DS", len(value), value, 0, True, True)
+    item[tag] = RawDataElement(tag, "SQ", len(body), body, 0, True, True)
     item.set_original_encoding(True, True, default_encoding)
+
+
+def keep_raw_elements(ds: Dataset) -> None:
+    """Mark the top-level dataset ``ds`` as already in the encoding :func:`write_dataset`
+    writes (Implicit VR Little Endian, its Specific Character Set), as pydicom's
+    ``set_original_encoding`` allows for a dataset with raw elements. pydicom then writes
+    its raw elements and those of its sequence items (:func:`set_raw_sequence`,
+    :func:`encoded_once`) as they are, instead of parsing every one to correct ambiguous
+    VRs, of which ``ds`` must have none (an RT Structure Set has none; a CT image has none
+    when its Pixel Data is set as OW)."""
+    ds.set_original_encoding(True, True, convert_encodings(ds.SpecificCharacterSet))
+
+
+def encoded_once(ds: Dataset) -> Dataset:
+    """``ds`` encoded by pydicom in Implicit VR Little Endian and read back: a dataset of the
+    same attributes as raw elements, which pydicom writes as they are (with
+    :func:`keep_raw_elements`). A copy of its elements, ``Dataset(dict(shared.items()))``,
+    then costs nothing to build or write for what many datasets share."""
+    buffer = DicomBytesIO()
+    buffer.is_little_endian, buffer.is_implicit_VR = True, True
+    filewriter.write_dataset(buffer, ds)
+    buffer.seek(0)
+    return read_dataset(buffer, is_implicit_VR=True, is_little_endian=True)
+
+
+def _even(value: bytes, pad: bytes) -> bytes:
+    return value + pad * (len(value) % 2)
 
 
 def decimal(value: float) -> DSfloat:

@@ -21,7 +21,16 @@ from pydicom.uid import generate_uid
 
 from ribbonplan.geometry.inside import inside_mask
 
-from .common import CT_IMAGE_STORAGE, Study, base_dataset, decimal, decimals, to_patient
+from .common import (
+    CT_IMAGE_STORAGE,
+    Study,
+    base_dataset,
+    decimal,
+    decimals,
+    encoded_once,
+    keep_raw_elements,
+    to_patient,
+)
 
 #: Water (mm) around everything the structure set outlines.
 MARGIN = 5.0
@@ -31,6 +40,8 @@ AIR_HU, WATER_HU = -1000, 0
 #: measured CT numbers lie roughly between +100 and +300 HU depending on the resin and the
 #: scanner (``DicomOptions.material_hu`` sets the printer's own).
 DEFAULT_MATERIAL_HU = 120
+#: The tag of Pixel Data.
+PIXEL_DATA = 0x7FE00010
 
 
 @dataclass(frozen=True)
@@ -91,35 +102,44 @@ def synthetic_ct(
 
 
 def ct_datasets(volume: CTVolume, study: Study, material_hu: int) -> list[Dataset]:
-    """One CT Image dataset per slice of ``volume`` (inferior first), in one new series."""
-    series_uid = generate_uid()
+    """One CT Image dataset per slice of ``volume`` (inferior first), in one new series. What
+    the slices share is encoded once (:func:`~.common.encoded_once`); each slice adds its
+    UID, number, position and pixels."""
     x, y, z = (volume.axis(a) for a in range(3))
     corner = to_patient([x[-1], y[-1], 0.0])  # LPS: the first pixel has the largest x and y
-    description = f"synthetic CT of the printed implant (material {material_hu} HU)"
+    shared = encoded_once(_shared(volume, study, material_hu))
     datasets = []
     for k, height in enumerate(z):
-        ds = base_dataset(study, "CT", CT_IMAGE_STORAGE, series_uid, description)
-        ds.ImageType = ["DERIVED", "SECONDARY", "AXIAL"]
-        ds.DerivationDescription = "voxelised from the implant's and the lumens' meshes"
-        ds.PatientPosition, ds.Laterality = "HFS", None
-        ds.InstanceNumber, ds.AcquisitionNumber = k + 1, 1
-        ds.ContentDate, ds.ContentTime = study.date, study.time
+        ds = Dataset(dict(shared.items()))
+        ds.SOPInstanceUID = generate_uid()
+        ds.InstanceNumber = k + 1
         ds.ImagePositionPatient = decimals([corner[0], corner[1], height])
-        ds.ImageOrientationPatient = [1, 0, 0, 0, 1, 0]
         ds.SliceLocation = decimals([height])[0]
-        ds.SliceThickness = decimal(volume.voxel)
-        ds.PixelSpacing = [decimal(volume.voxel)] * 2
-        ds.KVP = ""
-        _pixels(ds, volume.hu[::-1, ::-1, k].T)
+        image = volume.hu[::-1, ::-1, k].T
+        ds.add_new(PIXEL_DATA, "OW", np.ascontiguousarray(image, dtype="<i2").tobytes())
+        keep_raw_elements(ds)
         datasets.append(ds)
     return datasets
 
 
-def _pixels(ds: Dataset, image: np.ndarray) -> None:
-    """Image Pixel and CT Image attributes for the (rows, columns) HU ``image``."""
-    ds.Rows, ds.Columns = image.shape
+def _shared(volume: CTVolume, study: Study, material_hu: int) -> Dataset:
+    """The attributes every slice of ``volume``'s new series has: the common modules, the
+    image's kind and its pixels' size, format and window."""
+    description = f"synthetic CT of the printed implant (material {material_hu} HU)"
+    ds = base_dataset(study, "CT", CT_IMAGE_STORAGE, generate_uid(), description)
+    del ds.SOPInstanceUID  # each slice's own
+    ds.ImageType = ["DERIVED", "SECONDARY", "AXIAL"]
+    ds.DerivationDescription = "voxelised from the implant's and the lumens' meshes"
+    ds.PatientPosition, ds.Laterality = "HFS", None
+    ds.AcquisitionNumber = 1
+    ds.ContentDate, ds.ContentTime = study.date, study.time
+    ds.ImageOrientationPatient = [1, 0, 0, 0, 1, 0]
+    ds.SliceThickness = decimal(volume.voxel)
+    ds.PixelSpacing = [decimal(volume.voxel)] * 2
+    ds.KVP = ""
+    ds.Rows, ds.Columns = volume.shape[1], volume.shape[0]
     ds.SamplesPerPixel, ds.PhotometricInterpretation = 1, "MONOCHROME2"
     ds.BitsAllocated, ds.BitsStored, ds.HighBit, ds.PixelRepresentation = 16, 16, 15, 1
     ds.RescaleIntercept, ds.RescaleSlope, ds.RescaleType = 0, 1, "HU"
     ds.WindowCenter, ds.WindowWidth = 0, 2000
-    ds.PixelData = np.ascontiguousarray(image, dtype="<i2").tobytes()
+    return ds

@@ -24,8 +24,14 @@ from .common import (
     RT_STRUCTURE_SET_STORAGE,
     Study,
     base_dataset,
+    decimal_bytes,
+    encoded_element,
+    encoded_sequence,
+    encoded_text,
+    encoded_uid,
+    keep_raw_elements,
     referenced,
-    set_decimals,
+    set_raw_sequence,
     to_patient,
 )
 from .sections import section_loops
@@ -38,6 +44,8 @@ COLOURS = {
     "AVOIDANCE": (220, 40, 40),
     "BRACHY_CHANNEL": (40, 120, 230),
 }
+#: Every contour's Contour Geometric Type element.
+CLOSED_PLANAR = encoded_text("ContourGeometricType", "CLOSED_PLANAR")
 
 
 @dataclass(frozen=True)
@@ -59,9 +67,9 @@ class Roi:
 
 def structure_set(
     rois: list[Roi], images: list[Dataset], heights: np.ndarray, study: Study
-) -> Dataset:
+) -> tuple[Dataset, int]:
     """The RT Structure Set of ``rois`` on the CT ``images`` (one per slice, at the scenario
-    heights ``heights`` (mm), ascending)."""
+    heights ``heights`` (mm), ascending), and the number of contours it holds."""
     ds = base_dataset(
         study, "RTSTRUCT", RT_STRUCTURE_SET_STORAGE, generate_uid(), "ribbonplan structures"
     )
@@ -69,18 +77,20 @@ def structure_set(
     ds.StructureSetLabel = "ribbonplan"
     ds.StructureSetName = study.description[:64]
     ds.StructureSetDate, ds.StructureSetTime = study.date, study.time
-    # one item per image, shared by the frame of reference and every contour on the image
-    # (items are written, never changed)
+    # one item per image for the frame of reference (items are written, never changed)
     image_items = [referenced(CT_IMAGE_STORAGE, image.SOPInstanceUID) for image in images]
     series_uid = images[0].SeriesInstanceUID
     ds.ReferencedFrameOfReferenceSequence = Sequence(
         [_frame_of_reference(series_uid, image_items, study)]
     )
     ds.StructureSetROISequence = Sequence([_roi_item(roi, study) for roi in rois])
-    ds.ROIContourSequence = Sequence([_contours(roi, image_items, heights) for roi in rois])
+    references = [_image_reference(image.SOPInstanceUID) for image in images]
+    contours = [_contours(roi, references, heights) for roi in rois]
+    ds.ROIContourSequence = Sequence([item for item, _ in contours])
     ds.RTROIObservationsSequence = Sequence([_observation(roi) for roi in rois])
     ds.ApprovalStatus = "UNAPPROVED"
-    return ds
+    keep_raw_elements(ds)
+    return ds, sum(count for _, count in contours)
 
 
 def _frame_of_reference(series_uid: str, image_items: list[Dataset], study: Study) -> Dataset:
@@ -107,24 +117,33 @@ def _roi_item(roi: Roi, study: Study) -> Dataset:
     return item
 
 
-def _contours(roi: Roi, image_items: list[Dataset], heights: np.ndarray) -> Dataset:
-    """The ROI Contour item: one CLOSED_PLANAR contour per loop of the mesh's sections, each
-    referencing its image by ``image_items[k]`` (the item of slice k, at ``heights[k]`` mm)."""
+def _image_reference(image_uid: str) -> bytes:
+    """The encoded Contour Image Sequence of a contour on the CT image ``image_uid``."""
+    item = encoded_uid("ReferencedSOPClassUID", CT_IMAGE_STORAGE)
+    item += encoded_uid("ReferencedSOPInstanceUID", image_uid)
+    return encoded_sequence("ContourImageSequence", [item])
+
+
+def _contours(roi: Roi, references: list[bytes], heights: np.ndarray) -> tuple[Dataset, int]:
+    """The ROI Contour item and its number of contours: one CLOSED_PLANAR contour per loop of
+    the mesh's sections, each referencing its image by ``references[k]`` (the encoded
+    Contour Image Sequence of slice k, at ``heights[k]`` mm). The contours are encoded at
+    once, as bytes (:func:`~.common.set_raw_sequence`): thousands of them cost one element."""
     contours = []
     for k, xy in section_loops(roi.mesh, heights):
         points = to_patient(np.column_stack([xy, np.full(len(xy), heights[k])]))
-        contour = Dataset()
-        contour.ContourImageSequence = Sequence([image_items[k]])
-        contour.ContourGeometricType = "CLOSED_PLANAR"
-        contour.NumberOfContourPoints = len(points)
-        contour.ContourNumber = len(contours) + 1
-        set_decimals(contour, "ContourData", points)
-        contours.append(contour)
+        contours.append(
+            references[k]
+            + CLOSED_PLANAR
+            + encoded_text("NumberOfContourPoints", str(len(points)))
+            + encoded_text("ContourNumber", str(len(contours) + 1))
+            + encoded_element("ContourData", decimal_bytes("ContourData", points))
+        )
     item = Dataset()
     item.ROIDisplayColor = list(COLOURS[roi.kind])
     item.ReferencedROINumber = roi.number
-    item.ContourSequence = Sequence(contours)
-    return item
+    set_raw_sequence(item, "ContourSequence", contours)
+    return item, len(contours)
 
 
 def _observation(roi: Roi) -> Dataset:
