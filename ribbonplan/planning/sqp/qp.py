@@ -212,6 +212,7 @@ class ClarabelQP(_BoxedQP):
         tolerance = self.settings.clarabel_tolerance
         options.tol_gap_abs = options.tol_gap_rel = options.tol_feas = tolerance
         options.max_iter = self.settings.clarabel_max_iterations
+        options.iterative_refinement_enable = self.settings.clarabel_refinement
         return clarabel.DefaultSolver(
             sp.triu(self.hessian, format="csc"), self.linear, matrix, b, cones, options
         )

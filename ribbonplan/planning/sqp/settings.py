@@ -71,6 +71,9 @@ class SQPSettings:
         clarabel_tolerance: Clarabel's feasibility and (absolute and relative) gap tolerance.
         clarabel_max_iterations: Clarabel's iteration limit per QP (its iterate at the limit
             is still used).
+        clarabel_refinement: Clarabel's iterative refinement of each linear solve. Off, a QP
+            costs about a third less in as many Clarabel iterations, and the plans' objectives
+            agree with it on to about 1e-8 on every built-in scenario (issue 26's note).
         snap_angle: turns and twists (rad) below this are rounded to zero at the end if the
             ribbon stays feasible (see :func:`~ribbonplan.planning.sqp.optimize`).
     """
@@ -108,6 +111,7 @@ class SQPSettings:
     qp_max_iterations: int = 4000
     clarabel_tolerance: float = 1e-8
     clarabel_max_iterations: int = 200
+    clarabel_refinement: bool = False
     snap_angle: float = 1e-4
 
     def __post_init__(self) -> None:
