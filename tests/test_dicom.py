@@ -181,6 +181,10 @@ def test_one_study_one_frame_of_reference_a_series_per_object(study):
     assert len({ds.SeriesInstanceUID for ds in study["ct"]}) == 1
     assert len({ds.SeriesInstanceUID for ds in objects}) == 4
     assert len({ds.SOPInstanceUID for ds in objects}) == len(objects)
+    assert all(ds.file_meta.MediaStorageSOPInstanceUID == ds.SOPInstanceUID for ds in objects)
+    assert [ds.InstanceNumber for ds in study["ct"]] == list(range(1, len(study["ct"]) + 1))
+    heights = [float(ds.ImagePositionPatient[2]) for ds in study["ct"]]
+    assert heights == sorted(heights) and [float(ds.SliceLocation) for ds in study["ct"]] == heights
     assert {str(ds.PatientName) for ds in objects} == {"ribbonplan^phantom"}
     assert {ds.PatientID for ds in objects} == {"ribbonplan phantom"}
     assert {ds.PatientBirthDate for ds in objects} == {""}
