@@ -27,7 +27,7 @@ import numpy as np
 import trimesh
 from scipy.spatial import cKDTree
 
-from ribbonplan.geometry.inside import grid_box_size, grid_points_inside, inside_mask
+from ribbonplan.geometry.inside import grid_box_size, grid_points_inside, inside_mask, mark_inside
 from ribbonplan.geometry.shapes import shape_mesh
 from ribbonplan.limits import check_work
 from ribbonplan.problem import Problem
@@ -221,10 +221,10 @@ def falloff_points(problem: Problem, tumour: np.ndarray) -> np.ndarray:
         "normal-tissue points around the tumours",
         "smaller tumours",
     )
-    outside = ~inside_mask(problem.implant.mesh, spacing, low, shape)
+    covered = inside_mask(problem.implant.mesh, spacing, low, shape)
     for shape_geometry in problem.tumors:
-        outside &= ~inside_mask(shape_geometry.mesh, spacing, low, shape)
-    index = np.argwhere(outside)
+        mark_inside(covered, shape_geometry.mesh, spacing, low)
+    index = np.argwhere(~covered)
     points = (index + low) * spacing
     # The tree's shape changes how fast the nearest distances are found, not what they are;
     # midpoint splits of unshrunk cells were measured faster on these grid points (``python -m

@@ -429,6 +429,15 @@ def inside_mask(
     :func:`tumour_runs` (and so ``mesh.contains``) decides; points of the mesh outside the
     box are left out."""
     mask = np.zeros(shape, dtype=bool)
+    mark_inside(mask, mesh, spacing, low)
+    return mask
+
+
+def mark_inside(mask: np.ndarray, mesh: trimesh.Trimesh, spacing: float, low: np.ndarray) -> None:
+    """Set True in ``mask`` (nx, ny, nz) bool the grid points inside ``mesh`` (as
+    :func:`inside_mask`, on the grid of ``spacing`` mm from ``low``): the union of several
+    meshes' masks without one full grid per mesh."""
+    shape = mask.shape
     runs = tumour_runs(mesh, spacing) - np.asarray(low, dtype=np.int64)[[0, 1, 2, 2]]
     i, j = runs[:, 0], runs[:, 1]
     keep = (i >= 0) & (i < shape[0]) & (j >= 0) & (j < shape[1])
@@ -436,4 +445,3 @@ def inside_mask(
     last = np.minimum(runs[keep, 3], shape[2] - 1)
     item, k = ragged_range(first, last)
     mask[i[keep][item], j[keep][item], k] = True
-    return mask

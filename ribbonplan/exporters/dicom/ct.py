@@ -19,7 +19,7 @@ import trimesh
 from pydicom.dataset import Dataset
 from pydicom.uid import generate_uid
 
-from ribbonplan.geometry.inside import inside_mask
+from ribbonplan.geometry.inside import inside_mask, mark_inside
 
 from .common import (
     CT_IMAGE_STORAGE,
@@ -93,7 +93,7 @@ def synthetic_ct(
     inside = inside_mask(implant, voxel, low, shape)
     lumen = np.zeros(shape, dtype=bool)
     for mesh in lumens:
-        lumen |= inside_mask(mesh, voxel, low, shape)
+        mark_inside(lumen, mesh, voxel, low)
     lumen &= inside
     hu = np.full(shape, WATER_HU, dtype=np.int16)
     hu[inside] = material_hu
