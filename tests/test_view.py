@@ -127,25 +127,39 @@ def test_picture_names_the_ribbons_only_while_the_legend_fits(fig8_figure, monke
     assert legends == [[r.name for r in plan.ribbons], None]
 
 
-def traces_named(figure) -> dict[str, object]:
-    return {trace.name: trace for trace in figure.data}
+def traces_named(figure) -> dict[str, dict]:
+    return {trace["name"]: trace for trace in figure["data"]}
+
+
+def xyz(trace: dict) -> np.ndarray:
+    """(n, 3) a trace's points (mm)."""
+    return np.stack([trace["x"], trace["y"], trace["z"]], axis=1)
 
 
 def test_figure_has_every_part(fig8_figure):
     problem, _, figure = fig8_figure
-    names = [trace.name for trace in figure.data]
+    names = [trace["name"] for trace in figure["data"]]
     assert names[:4] == ["implant", "tumour 1", "tumour 2", "tumour 3"]
     assert "entry" in names
     for spec in problem.ribbons:
         assert spec.name in names and f"{spec.name} dwell points" in names
         assert f"{spec.name} channel numbers" in names
-    implant = figure.data[0]
-    assert implant.opacity == pytest.approx(0.15)
-    ribbon = figure.data[names.index("t2a")]
-    assert "t2a: 6 channels" in ribbon.hovertext and "rad" in ribbon.hovertext
-    assert ribbon.color == ribbon_colours([s.name for s in problem.ribbons])["t2a"]
-    title = figure.layout.title.text
+    implant = figure["data"][0]
+    assert implant["type"] == "mesh3d" and implant["opacity"] == pytest.approx(0.15)
+    ribbon = figure["data"][names.index("t2a")]
+    assert "t2a: 6 channels" in ribbon["hovertext"] and "rad" in ribbon["hovertext"]
+    assert ribbon["color"] == ribbon_colours([s.name for s in problem.ribbons])["t2a"]
+    assert ribbon["legendgroup"] == "t2a"
+    # The mesh: its vertices and faces, as the ribbon's solid has them.
+    view = next(v for v in ribbon_views(problem, fig8_figure[1]) if v.name == "t2a")
+    np.testing.assert_allclose(xyz(ribbon), view.solid.vertices)
+    faces = np.stack([ribbon["i"], ribbon["j"], ribbon["k"]], axis=1)
+    np.testing.assert_array_equal(faces, view.solid.faces)
+    layout = figure["layout"]
+    title = layout["title"]["text"]
     assert "6/6 ribbons solved" in title and "36 channels (lengths 32.2-86.4 mm)" in title
+    assert layout["scene"]["xaxis"]["title"]["text"] == "x mm"
+    assert layout["template"]["layout"]["scene"]  # plotly's default template, as go.Figure's
 
 
 def test_ribbon_colours_never_are_scene_colours():
@@ -172,14 +186,14 @@ def test_figure_colours_are_disjoint(fig8_figure):
     )
     for scenario, fig in ((problem, figure), (two_walls, walls)):
         traces = traces_named(fig)
-        ribbons = {traces[spec.name].color for spec in scenario.ribbons}
+        ribbons = {traces[spec.name]["color"] for spec in scenario.ribbons}
         shapes = {
-            t.color
+            t["color"]
             for name, t in traces.items()
             if name.split()[0] in ("implant", "tumour", "obstacle")
         }
         assert shapes and ribbons and not ribbons & shapes
-    assert traces_named(walls)["obstacle 1"].color != traces_named(figure)["tumour 1"].color
+    assert traces_named(walls)["obstacle 1"]["color"] != traces_named(figure)["tumour 1"]["color"]
 
 
 def test_hovers_name_the_channels(fig8_figure):
@@ -189,21 +203,22 @@ def test_hovers_name_the_channels(fig8_figure):
     for spec in problem.ribbons:
         mine = [c for c in channels if c.ribbon == spec.name]
         # The ribbon: each channel's number, label and length (the one definition).
-        hover = traces[spec.name].hovertext
+        hover = traces[spec.name]["hovertext"]
         for channel in mine:
             assert f"ch{channel.number:02d} ({channel.label}): {channel.length:.1f} mm" in hover
         assert "from the entry face to the tip" in hover
         # The numbers at the entry face, one text marker per channel.
         numbers = traces[f"{spec.name} channel numbers"]
-        assert "text" in numbers.mode and list(numbers.text) == [str(c.number) for c in mine]
-        entries = np.stack([numbers.x, numbers.y, numbers.z], axis=1)
+        assert "text" in numbers["mode"] and numbers["text"] == [str(c.number) for c in mine]
+        entries = xyz(numbers)
         np.testing.assert_allclose(entries, [c.entry for c in mine], atol=1e-9)
         np.testing.assert_allclose(problem.entry.plane_offset(entries), 0, atol=1e-9)
         assert all(
-            f"length {c.length:.1f} mm" in h for c, h in zip(mine, numbers.hovertext, strict=True)
+            f"length {c.length:.1f} mm" in h
+            for c, h in zip(mine, numbers["hovertext"], strict=True)
         )
         # Dwell points: ribbon, channel number and dwell index.
-        dwell = traces[f"{spec.name} dwell points"].hovertext
+        dwell = traces[f"{spec.name} dwell points"]["hovertext"]
         expected = [
             f"ribbon {spec.name}, ch{c.number:02d} ({c.label}), dwell point {j + 1} of {count}"
             for c in mine
@@ -212,7 +227,7 @@ def test_hovers_name_the_channels(fig8_figure):
         ]
         assert len(dwell) == len(expected)
         assert all(h.startswith(e) for h, e in zip(dwell, expected, strict=True))
-    assert "ch36 (t3b[5])" in traces["t3b"].hovertext
+    assert "ch36 (t3b[5])" in traces["t3b"]["hovertext"]
 
 
 def test_view_of_a_plan_that_cannot_be_exported():
@@ -230,8 +245,8 @@ def test_view_of_a_plan_that_cannot_be_exported():
     assert views[0].channels == () and "unavailable" in views[0].hover
     assert [c.number for c in views[1].channels] == [4, 5, 6]
     traces = traces_named(build_figure(problem, plan, views))
-    assert list(traces["r2 channel numbers"].text) == ["4", "5", "6"]
-    assert len(traces["r1 dwell points"].x) == len(views[0].dwell_points) > 0
+    assert traces["r2 channel numbers"]["text"] == ["4", "5", "6"]
+    assert len(traces["r1 dwell points"]["x"]) == len(views[0].dwell_points) > 0
 
 
 def test_failed_write_leaves_no_file(tmp_path):
@@ -259,13 +274,14 @@ def test_isodose_traces_lie_at_the_levels_of_the_dose():
     centre = (1.0, -2.0, 30.0)
     grid = blob_dose(centre)
     traces = isodose_traces(IsodoseView(grid, 5.0))
-    assert [(t.isomin, t.isomax) for t in traces] == [(5.0, 5.0), (7.5, 7.5)]
-    assert [t.name for t in traces] == ["100% isodose (5 Gy)", "150% isodose (7.5 Gy)"]
-    assert ISODOSE_LEVELS == (1.0, 1.5) and all(t.showlegend for t in traces)
+    assert [(t["isomin"], t["isomax"]) for t in traces] == [(5.0, 5.0), (7.5, 7.5)]
+    assert [t["name"] for t in traces] == ["100% isodose (5 Gy)", "150% isodose (7.5 Gy)"]
+    assert ISODOSE_LEVELS == (1.0, 1.5) and all(t["showlegend"] for t in traces)
+    assert {t["type"] for t in traces} == {"isosurface"}
     trace = traces[0]
-    points = np.stack([trace.x, trace.y, trace.z], axis=1)
+    points = xyz(trace)
     r2 = np.sum((points - centre) ** 2, axis=1)
-    np.testing.assert_allclose(trace.value, 10.0 * np.exp(-r2 / 50.0), rtol=1e-5)
+    np.testing.assert_allclose(trace["value"], 10.0 * np.exp(-r2 / 50.0), rtol=1e-5)
     # Cropped to the hot part, with every point at or above the level kept and a margin.
     assert len(points) < grid.dose.size
     assert np.sqrt(r2).max() > np.sqrt(50 * np.log(2)) + 1.5
@@ -316,7 +332,7 @@ def test_view_renders_in_headless_chromium(tmp_path):
         browser.save_screenshot(str(shot))
     finally:
         browser.quit()
-    assert traces == len(build_figure(problem, plan, isodose=isodose).data)
+    assert traces == len(build_figure(problem, plan, isodose=isodose)["data"])
     assert isosurfaces == 2
     assert webgl
     colours = distinct_colours(shot)

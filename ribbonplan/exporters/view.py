@@ -23,12 +23,14 @@ implant, obstacles and tumours take colours outside it (:data:`SCENE_COLOURS`). 
 
 from __future__ import annotations
 
+import json
+import pkgutil
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import plotly.colors
-import plotly.graph_objects as go
 import trimesh
 
 from ribbonplan.channels import (
@@ -46,6 +48,12 @@ from ribbonplan.problem import Problem
 
 #: The id of the plot's ``div`` in ``view.html``.
 PLOT_ID = "ribbonplan-view"
+
+#: A plotly trace or layout as plain data (what plotly.js reads), numpy arrays included.
+PlotlyDict = dict[str, Any]
+
+#: plotly's template of the page (its default, which ``go.Figure`` puts in every layout).
+PAGE_TEMPLATE = "plotly"
 
 #: Spacing (mm) of the cross-sections of the ribbon solids drawn.
 VIEW_SPACING = 1.0
@@ -230,8 +238,8 @@ class IsodoseView:
     levels: tuple[float, ...] = ISODOSE_LEVELS
 
 
-def isodose_traces(isodose: IsodoseView) -> list[go.Isosurface]:
-    """One plotly isosurface per level, on the part of the grid around the dose above the
+def isodose_traces(isodose: IsodoseView) -> list[PlotlyDict]:
+    """One plotly isosurface trace per level, on the part of the grid around the dose above the
     lowest level (two grid cells of margin, so that each surface closes inside it)."""
     dose, low = isodose.grid.dose, min(isodose.levels) * isodose.prescription
     hot = np.argwhere(dose >= low)
@@ -248,23 +256,22 @@ def isodose_traces(isodose: IsodoseView) -> list[go.Isosurface]:
         level_dose = level * isodose.prescription
         colour, opacity = ISODOSE_STYLE[level]
         traces.append(
-            go.Isosurface(
-                x=points[:, 0],
-                y=points[:, 1],
-                z=points[:, 2],
-                value=values,
-                isomin=level_dose,
-                isomax=level_dose,
-                surface_count=1,
-                colorscale=[[0, colour], [1, colour]],
-                showscale=False,
-                opacity=opacity,
-                caps={"x_show": False, "y_show": False, "z_show": False},
-                name=f"{level:.0%} isodose ({level_dose:g} Gy)",
-                showlegend=True,
-                hovertext=f"{level:.0%} of the prescription, {level_dose:g} Gy",
-                hoverinfo="text",
-            )
+            {
+                "type": "isosurface",
+                **_xyz(points),
+                "value": values,
+                "isomin": level_dose,
+                "isomax": level_dose,
+                "surface": {"count": 1},
+                "colorscale": [[0, colour], [1, colour]],
+                "showscale": False,
+                "opacity": opacity,
+                "caps": {axis: {"show": False} for axis in "xyz"},
+                "name": f"{level:.0%} isodose ({level_dose:g} Gy)",
+                "showlegend": True,
+                "hovertext": f"{level:.0%} of the prescription, {level_dose:g} Gy",
+                "hoverinfo": "text",
+            }
         )
     return traces
 
@@ -276,26 +283,30 @@ def decimated(mesh: trimesh.Trimesh, max_faces: int) -> trimesh.Trimesh:
     return mesh.simplify_quadric_decimation(face_count=max_faces)
 
 
-def _mesh_trace(mesh: trimesh.Trimesh, name: str, colour: str, opacity: float, hover: str):
-    vertices, faces = np.asarray(mesh.vertices), np.asarray(mesh.faces)
-    return go.Mesh3d(
-        x=vertices[:, 0],
-        y=vertices[:, 1],
-        z=vertices[:, 2],
-        i=faces[:, 0],
-        j=faces[:, 1],
-        k=faces[:, 2],
-        name=name,
-        color=colour,
-        opacity=opacity,
-        hovertext=hover,
-        hoverinfo="text",
-        showlegend=True,
-        flatshading=False,
-    )
+def _xyz(points: np.ndarray) -> PlotlyDict:
+    """A trace's ``x``, ``y`` and ``z``: the columns of ``points`` (n, 3) (mm)."""
+    return dict(zip("xyz", np.asarray(points).T, strict=True))
 
 
-def _scene_traces(problem: Problem) -> list[go.Mesh3d | go.Scatter3d]:
+def _mesh_trace(
+    mesh: trimesh.Trimesh, name: str, colour: str, opacity: float, hover: str
+) -> PlotlyDict:
+    """A plotly mesh3d trace of ``mesh`` (mm) in one colour."""
+    return {
+        "type": "mesh3d",
+        **_xyz(mesh.vertices),
+        **dict(zip("ijk", np.asarray(mesh.faces).T, strict=True)),
+        "name": name,
+        "color": colour,
+        "opacity": opacity,
+        "hovertext": hover,
+        "hoverinfo": "text",
+        "showlegend": True,
+        "flatshading": False,
+    }
+
+
+def _scene_traces(problem: Problem) -> list[PlotlyDict]:
     implant = problem.implant.mesh
     traces = [
         _mesh_trace(
@@ -323,21 +334,20 @@ def _scene_traces(problem: Problem) -> list[go.Mesh3d | go.Scatter3d]:
     outline = problem.entry.outline()
     outline = np.vstack([outline, outline[:1]])
     traces.append(
-        go.Scatter3d(
-            x=outline[:, 0],
-            y=outline[:, 1],
-            z=outline[:, 2],
-            mode="lines",
-            line={"color": "black", "width": 4},
-            name="entry",
-            hovertext="entry region",
-            hoverinfo="text",
-        )
+        {
+            "type": "scatter3d",
+            **_xyz(outline),
+            "mode": "lines",
+            "line": {"color": "black", "width": 4},
+            "name": "entry",
+            "hovertext": "entry region",
+            "hoverinfo": "text",
+        }
     )
     return traces
 
 
-def _dwell_trace(view: RibbonView) -> go.Scatter3d:
+def _dwell_trace(view: RibbonView) -> PlotlyDict:
     """The ribbon's dwell points, each hover naming ribbon, channel number and dwell index."""
     points = view.dwell_points
     hover = [
@@ -348,18 +358,17 @@ def _dwell_trace(view: RibbonView) -> go.Scatter3d:
     ]
     if not view.channels:
         hover = [f"ribbon {view.name}, dwell point {i + 1}" for i in range(len(points))]
-    return go.Scatter3d(
-        x=points[:, 0],
-        y=points[:, 1],
-        z=points[:, 2],
-        mode="markers",
-        marker={"size": 3, "color": view.colour, "line": {"color": "black", "width": 1}},
-        name=f"{view.name} dwell points",
-        legendgroup=view.name,
-        hovertext=hover,
-        hoverinfo="text",
-        showlegend=False,
-    )
+    return {
+        "type": "scatter3d",
+        **_xyz(points),
+        "mode": "markers",
+        "marker": {"size": 3, "color": view.colour, "line": {"color": "black", "width": 1}},
+        "name": f"{view.name} dwell points",
+        "legendgroup": view.name,
+        "hovertext": hover,
+        "hoverinfo": "text",
+        "showlegend": False,
+    }
 
 
 def _channel_hover(channel: Channel) -> str:
@@ -371,24 +380,23 @@ def _channel_hover(channel: Channel) -> str:
     )
 
 
-def _number_trace(view: RibbonView) -> go.Scatter3d:
+def _number_trace(view: RibbonView) -> PlotlyDict:
     """Each channel's number at its entry point (text markers on the entry face)."""
     entries = np.array([channel.entry for channel in view.channels]).reshape(-1, 3)
-    return go.Scatter3d(
-        x=entries[:, 0],
-        y=entries[:, 1],
-        z=entries[:, 2],
-        mode="markers+text",
-        text=[str(channel.number) for channel in view.channels],
-        textposition="middle center",
-        textfont={"size": 11, "color": "black"},
-        marker={"size": 2, "color": view.colour},
-        name=f"{view.name} channel numbers",
-        legendgroup=view.name,
-        hovertext=[_channel_hover(channel) for channel in view.channels],
-        hoverinfo="text",
-        showlegend=False,
-    )
+    return {
+        "type": "scatter3d",
+        **_xyz(entries),
+        "mode": "markers+text",
+        "text": [str(channel.number) for channel in view.channels],
+        "textposition": "middle center",
+        "textfont": {"size": 11, "color": "black"},
+        "marker": {"size": 2, "color": view.colour},
+        "name": f"{view.name} channel numbers",
+        "legendgroup": view.name,
+        "hovertext": [_channel_hover(channel) for channel in view.channels],
+        "hoverinfo": "text",
+        "showlegend": False,
+    }
 
 
 def build_figure(
@@ -396,31 +404,37 @@ def build_figure(
     plan: Plan,
     views: list[RibbonView] | None = None,
     isodose: IsodoseView | None = None,
-) -> go.Figure:
-    """The plotly figure of a plan (see the module docstring): the scene, then for every
+) -> PlotlyDict:
+    """The plotly figure of a plan (see the module docstring) as plain data, ``data`` (the
+    traces) and ``layout`` as ``go.Figure`` would write them: the scene, then for every
     solved ribbon its solid, its dwell points and its channel numbers (legend group: the
     ribbon's name), then the isodose surfaces of ``isodose`` if given."""
     views = ribbon_views(problem, plan) if views is None else views
     traces = _scene_traces(problem)
     for view in views:
         solid = _mesh_trace(view.solid, view.name, view.colour, 0.8, view.hover)
-        solid.legendgroup = view.name
+        solid["legendgroup"] = view.name
         traces += [solid, _dwell_trace(view), _number_trace(view)]
     if isodose is not None:
         traces += isodose_traces(isodose)
-    figure = go.Figure(traces)
-    figure.update_layout(
-        title={"text": plan_title(problem, plan, views), "font": {"size": 14}},
-        scene={
+    layout = {
+        "template": page_template(),
+        "title": {"text": plan_title(problem, plan, views), "font": {"size": 14}},
+        "scene": {
             "aspectmode": "data",
-            "xaxis_title": "x mm",
-            "yaxis_title": "y mm",
-            "zaxis_title": "z mm",
+            **{f"{axis}axis": {"title": {"text": f"{axis} mm"}} for axis in "xyz"},
         },
-        margin={"l": 0, "r": 0, "t": 40, "b": 0},
-        legend={"itemsizing": "constant"},
-    )
-    return figure
+        "margin": {"l": 0, "r": 0, "t": 40, "b": 0},
+        "legend": {"itemsizing": "constant"},
+    }
+    return {"data": traces, "layout": layout}
+
+
+def page_template() -> PlotlyDict:
+    """The layout template :data:`PAGE_TEMPLATE` as plotly ships it (its JSON, read as
+    plotly's own ``plotly.io.templates`` reads it, without building plotly's objects)."""
+    path = f"package_data/templates/{PAGE_TEMPLATE}.json"
+    return json.loads(pkgutil.get_data("plotly", path))
 
 
 def write_html(
@@ -431,12 +445,20 @@ def write_html(
     isodose: IsodoseView | None = None,
 ) -> Path:
     """Write the self-contained interactive page (plotly's JavaScript inlined) to ``path``,
-    with the isodose surfaces of ``isodose`` if given."""
-    build_figure(problem, plan, views, isodose).write_html(
+    with the isodose surfaces of ``isodose`` if given; the figure's arrays are written as
+    plotly.js typed arrays (base64), as ``go.Figure`` writes them, and not validated again."""
+    import plotly.io
+    from _plotly_utils.utils import convert_to_base64
+
+    figure = build_figure(problem, plan, views, isodose)
+    convert_to_base64(figure)
+    plotly.io.write_html(
+        figure,
         path,
         include_plotlyjs=True,
         full_html=True,
         div_id=PLOT_ID,
         config={"displaylogo": False, "responsive": True},
+        validate=False,
     )
     return path
