@@ -34,6 +34,11 @@ OUTPUT_NAMES = ("dwells.json", "dose.json", "dvh.png", "view.html", "dose.nrrd")
 #: The DVH's axes in its figure (fractions of its width and height): where matplotlib's
 #: ``tight_layout`` puts them for the DVH's labels at its size, fixed so that it is drawn once.
 DVH_MARGINS = {"left": 0.103, "right": 0.979, "bottom": 0.13, "top": 0.92}
+#: Where the DVH's legend goes: the corner the cumulative curves leave empty (high dose, high
+#: volume), where matplotlib's search for the ``"best"`` place puts it, fixed.
+DVH_LEGEND = "upper right"
+#: zlib's level for ``dvh.png``: the fastest (PNG is lossless: the same pixels, a larger file).
+DVH_COMPRESSION = 1
 
 
 def write_dose_folder(
@@ -78,7 +83,9 @@ def write_dvh(
     """The cumulative DVH (volume receiving at least a dose, %, against the dose, Gy) of
     every tumour (solid), all tumours together (black) and every organ at risk (dashed), as
     a PNG at ``path`` (matplotlib's Agg canvas, no pyplot; drawn once, in the margins
-    :data:`DVH_MARGINS`)."""
+    :data:`DVH_MARGINS`, the legend at :data:`DVH_LEGEND` and the title just above the axes,
+    where matplotlib would put it with no tick labels on top: nothing is placed by
+    searching)."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
@@ -102,9 +109,9 @@ def write_dvh(
     axes.set_xlim(0, top)
     axes.set_ylim(0, 101)
     axes.grid(alpha=0.3)
-    axes.legend(fontsize="small")
-    axes.set_title(title)
-    figure.savefig(path, format="png")
+    axes.legend(fontsize="small", loc=DVH_LEGEND)
+    axes.set_title(title, y=1.0)
+    figure.savefig(path, format="png", pil_kwargs={"compress_level": DVH_COMPRESSION})
 
 
 def report_tables(document: dict[str, Any]) -> list[Any]:
