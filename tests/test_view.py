@@ -162,6 +162,20 @@ def test_figure_has_every_part(fig8_figure):
     assert layout["template"]["layout"]["scene"]  # plotly's default template, as go.Figure's
 
 
+def test_figure_is_plotly_s_own(tmp_path):
+    """The figure is the data plotly's graph objects make of it: every attribute valid (they
+    raise on any other), and the same once written (arrays as typed arrays)."""
+    import plotly.graph_objects as go
+    from _plotly_utils.utils import convert_to_base64
+
+    problem = load_scenario("implant-fig8")
+    plan = implant_fig8_plan(problem)
+    figure = build_figure(problem, plan, isodose=IsodoseView(blob_dose((0.0, 0.0, 30.0)), 5.0))
+    validated = go.Figure(figure).to_dict()
+    convert_to_base64(figure)
+    assert validated == figure
+
+
 def test_ribbon_colours_never_are_scene_colours():
     """Ribbons take one palette, the implant, obstacles and tumours colours outside it: no
     ribbon, however many, has a scene colour or one close to it."""

@@ -446,7 +446,8 @@ def write_html(
 ) -> Path:
     """Write the self-contained interactive page (plotly's JavaScript inlined) to ``path``,
     with the isodose surfaces of ``isodose`` if given; the figure's arrays are written as
-    plotly.js typed arrays (base64), as ``go.Figure`` writes them, and not validated again."""
+    plotly.js typed arrays (base64), as ``go.Figure`` writes them. The figure is not
+    validated here (plotly's validation took longer than the rest of the page)."""
     import plotly.io
     from _plotly_utils.utils import convert_to_base64
 
