@@ -13,7 +13,14 @@ from hypothesis import strategies as st
 from scipy.optimize import linprog
 
 from ribbonplan.dose import dose_rate_matrix, load_source
-from ribbonplan.dose.kernel import DwellKernel, gy_per_second, rate_bound
+from ribbonplan.dose.kernel import (
+    BOUND_EXTENT,
+    BOUND_STEP,
+    DwellKernel,
+    bounded_rates,
+    gy_per_second,
+    rate_bound,
+)
 from ribbonplan.dose.optimize import (
     MODULATION_SCALE,
     Cap,
@@ -170,6 +177,19 @@ def test_the_rate_bound_bounds_the_rate(distance, angle, source_id):
     point = distance * np.array([[math.sin(angle), 0.0, math.cos(angle)]])
     rate = dose_rate_matrix(source, point, np.zeros((1, 3)), np.array([[0.0, 0.0, 1.0]]))[0, 0]
     assert rate <= rate_bound(source, distance) * (1 + 1e-12)
+
+
+@pytest.mark.parametrize("source_id", ["vs2000", "gammamed-plus-hdr"])
+def test_the_tabulated_bound_bounds_the_rate_bound(source_id):
+    source = load_source(source_id)
+    fine = np.linspace(0.0, BOUND_EXTENT + 50.0, 200_001)
+    exact = rate_bound(source, fine)
+    assert np.all(np.diff(exact[np.isfinite(exact)]) <= 0)  # what the table relies on
+    steps = BOUND_STEP * np.arange(round(BOUND_EXTENT / BOUND_STEP) + 10)
+    distance = np.concatenate([fine, steps, np.nextafter(steps, np.inf), [1e4]])
+    looked_up = bounded_rates(source, distance)
+    assert np.all(looked_up >= rate_bound(source, distance))
+    assert np.all(looked_up <= rate_bound(source, np.maximum(distance - 2 * BOUND_STEP, 0)))
 
 
 def test_the_dose_bound_bounds_the_dose_in_its_ball():

@@ -3,11 +3,13 @@ rows the dwell-time LP is built from, the dose of given dwell times, and an uppe
 the dose far from the dwells that lets callers skip points which cannot reach a dose level.
 
 Every value comes from :func:`ribbonplan.dose.tg43.dose_rate_matrix` (the one TG-43 engine);
-:func:`rate_bound` only decides which points need it. Units: mm, s, Gy, U.
+:func:`rate_bound` only decides which points need it (looked up in :func:`bound_table`).
+Units: mm, s, Gy, U.
 """
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -24,6 +26,10 @@ CGY_PER_GY = 100.0
 #: the processor's caches (blocks of 20000 points, about 3.5 MB each with 22 dwells, took twice
 #: as long), and the memory of a dose at a million points is that of one block.
 BLOCK_PAIRS = 1 << 17
+#: Spacing (mm) of the distances at which :func:`bound_table` holds :func:`rate_bound`, and
+#: the distance (mm) it reaches; beyond it the bound is computed.
+BOUND_STEP = 0.02
+BOUND_EXTENT = 200.0
 
 
 def gy_per_second(rate_matrix: np.ndarray, air_kerma_strength: float) -> np.ndarray:
@@ -50,6 +56,33 @@ def rate_bound(source: Source, distance_mm: ArrayLike) -> np.ndarray:
     with np.errstate(divide="ignore"):
         bound = scale * g_max / (r * r - half * half)
     return np.where(r > half + R_MIN_CM, bound, np.inf)
+
+
+@functools.cache
+def bound_table(source: Source) -> np.ndarray:
+    """(K,) :func:`rate_bound` (cGy h^-1 U^-1) at ``(k - 1) * BOUND_STEP`` mm for entry k
+    (at 0 for entry 0), out to :data:`BOUND_EXTENT`: entry ``floor(d / BOUND_STEP)`` bounds
+    the rate at every distance d (mm) it covers, as the bound only falls with the distance
+    (a whole step closer also covers the rounding of d / BOUND_STEP)."""
+    count = round(BOUND_EXTENT / BOUND_STEP) + 1
+    closer = np.maximum(np.arange(count) - 1, 0) * BOUND_STEP
+    table = rate_bound(source, closer)
+    table.flags.writeable = False
+    return table
+
+
+def bounded_rates(source: Source, distance_mm: np.ndarray) -> np.ndarray:
+    """An upper bound (cGy h^-1 U^-1, the shape of ``distance_mm``) on the dose rate per unit
+    S_K at the distances ``distance_mm`` (>= 0, mm): :func:`bound_table`'s entries, or
+    :func:`rate_bound` beyond :data:`BOUND_EXTENT`. Faster than :func:`rate_bound`, a little
+    looser (its value at most a step of :data:`BOUND_STEP` mm closer)."""
+    table = bound_table(source)
+    index = (distance_mm * (1.0 / BOUND_STEP)).astype(np.intp)
+    rates = table.take(index, mode="clip")
+    if index.size and index.max() >= len(table):
+        far = index >= len(table)
+        rates[far] = rate_bound(source, distance_mm[far])
+    return rates
 
 
 def distances(points: np.ndarray, positions: np.ndarray) -> np.ndarray:
@@ -106,7 +139,7 @@ class DwellKernel:
     def dose_bound(self, centres: ArrayLike, radius: float, times: ArrayLike) -> np.ndarray:
         """(N,) an upper bound (Gy) on the dose of the dwell times ``times`` (M,) (s) at every
         point within ``radius`` mm of each of ``centres`` (N, 3) (mm), from
-        :func:`rate_bound`, :data:`BLOCK_PAIRS` pairs at a time."""
+        :func:`bounded_rates`, :data:`BLOCK_PAIRS` pairs at a time."""
         centres = np.asarray(centres, dtype=float).reshape(-1, 3)
         times = np.asarray(times, dtype=float)
         loaded = np.flatnonzero(times > 0)
@@ -116,8 +149,9 @@ class DwellKernel:
 
         def bound(part: np.ndarray) -> np.ndarray:
             gap = distances(part, positions)
-            per_u = rate_bound(self.source, np.maximum(gap - radius, 0.0))
-            return gy_per_second(per_u, self.air_kerma) @ weights
+            gap -= radius
+            np.maximum(gap, 0.0, out=gap)
+            return gy_per_second(bounded_rates(self.source, gap) @ weights, self.air_kerma)
 
         return _blocks(centres, len(loaded), bound)
 
