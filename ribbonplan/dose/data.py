@@ -22,6 +22,7 @@ import yaml
 
 from ribbonplan import checks
 from ribbonplan.errors import InputError
+from ribbonplan.reading import YAML_LOADER
 
 
 @dataclass(frozen=True, eq=False)
@@ -118,7 +119,7 @@ def _read_meta(path: Traversable, source_id: str) -> dict[str, str | float]:
     ``active_length_cm`` (L) and ``source_length_cm`` (the capsule's length)."""
     where = _where(source_id, "source.yaml")
     try:
-        data = yaml.safe_load(path.read_text(encoding="utf-8"))
+        data = yaml.load(path.read_text(encoding="utf-8"), Loader=YAML_LOADER)
         texts = {key: str(data[key]) for key in ("name", "manufacturer", "isotope")}
         numbers = {
             "half_life_days": float(data["half_life_days"]),
