@@ -186,7 +186,7 @@ def test_the_tabulated_bound_bounds_the_rate_bound(source_id):
     exact = rate_bound(source, fine)
     assert np.all(np.diff(exact[np.isfinite(exact)]) <= 0)  # what the table relies on
     steps = BOUND_STEP * np.arange(round(BOUND_EXTENT / BOUND_STEP) + 10)
-    distance = np.concatenate([fine, steps, np.nextafter(steps, np.inf), [1e4]])
+    distance = np.concatenate([fine, steps, np.nextafter(steps, np.inf), [1e4, np.inf]])
     looked_up = bounded_rates(source, distance)
     assert np.all(looked_up >= rate_bound(source, distance))
     assert np.all(looked_up <= rate_bound(source, np.maximum(distance - 2 * BOUND_STEP, 0)))

@@ -75,12 +75,12 @@ def bounded_rates(source: Source, distance_mm: np.ndarray) -> np.ndarray:
     """An upper bound (cGy h^-1 U^-1, the shape of ``distance_mm``) on the dose rate per unit
     S_K at the distances ``distance_mm`` (>= 0, mm): :func:`bound_table`'s entries, or
     :func:`rate_bound` beyond :data:`BOUND_EXTENT`. Faster than :func:`rate_bound`, a little
-    looser (its value at most a step of :data:`BOUND_STEP` mm closer)."""
+    looser (its value one to two steps of :data:`BOUND_STEP` mm closer)."""
     table = bound_table(source)
-    index = (distance_mm * (1.0 / BOUND_STEP)).astype(np.intp)
+    index = np.minimum(distance_mm * (1.0 / BOUND_STEP), len(table)).astype(np.intp)
     rates = table.take(index, mode="clip")
-    if index.size and index.max() >= len(table):
-        far = index >= len(table)
+    if index.size and index.max() == len(table):
+        far = index == len(table)
         rates[far] = rate_bound(source, distance_mm[far])
     return rates
 
