@@ -173,9 +173,11 @@ def normal_tissue(
     problem: Problem, kernel: DwellKernel, times: np.ndarray, prescription: float
 ) -> dict[str, Any]:
     """The normal tissue's volumes (cm^3) at each of :data:`TISSUE_LEVELS` x P (``V100_cc``,
-    ``V150_cc``) on the :data:`NORMAL_GRID` grid, every point that can reach P measured."""
+    ``V150_cc``) on the :data:`NORMAL_GRID` grid, every point that can reach P measured
+    (those of the cells that may reach it whose own dose bound reaches it)."""
     level = min(TISSUE_LEVELS) * prescription
     points = reachable_points(problem, kernel, times, level, NORMAL_GRID)
+    points = points[kernel.dose_bound(points, 0.0, times) >= level]
     dose = kernel.dose(points, times)
     cell = NORMAL_GRID**3 / 1000.0
     report: dict[str, Any] = {"grid": NORMAL_GRID}
