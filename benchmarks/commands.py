@@ -7,11 +7,13 @@ ratio says how the planner scales with the resolution. Each is the median of ``-
 fresh processes (``python -m ribbonplan.cli``) pinned to one core with one BLAS thread, with
 the largest resident memory of the runs. Every plan is verified afterwards by ``ribbonplan
 verify`` (not timed) and its objective and SQP iterations recorded, so that a faster planner
-can be compared with an earlier one on the plans it makes. Raw results go to
-``docs/results/commands.json``; times s, memory MiB, objectives rad^2. Run from the
-repository root::
+can be compared with an earlier one on the plans it makes. With ``--base REV``, a detached
+git worktree of that revision is timed too, each of its runs right after one of this tree's
+(with its own outputs and its own plans), so that a shared machine's drift over the minutes of
+a run falls on both alike. Raw results go to ``docs/results/commands.json``; times s, memory
+MiB, objectives rad^2. Run from the repository root::
 
-    .venv/bin/python -m benchmarks.commands [--repeats 3] [--out docs/results/commands.json]
+    .venv/bin/python -m benchmarks.commands [--repeats 3] [--base REV] [--out FILE.json]
 """
 
 from __future__ import annotations
@@ -20,10 +22,13 @@ from benchmarks.one_core import command, machine, pin_one_core, timed_process  #
 
 # isort: split
 import argparse
+import contextlib
 import json
+import statistics
 import subprocess
 import sys
 import tempfile
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
@@ -62,73 +67,142 @@ def plan_figures(scenario: str | Path, plan: Path) -> dict[str, Any]:
     }
 
 
-def measure(folder: Path, repeats: int) -> list[dict[str, Any]]:
-    """Every case of the module docstring, timed: name, command, timing and figures."""
-    plan, fine = folder / "plan.json", fine_scenario(folder)
-    dwells = folder / "dose-0" / "dwells.json"
-    cases = {
+def case_commands(folder: Path, fine: Path) -> dict[str, Callable[[int], list[str]]]:
+    """The arguments of run ``k`` of every case, its outputs written into ``folder``
+    (``fine``: the 1 mm scenario)."""
+    plan, dwells = folder / "plan.json", folder / "dose-0" / "dwells.json"
+    return {
         "inspect": lambda k: ["inspect", SCENARIO],
         "plan": lambda k: ["plan", SCENARIO, "--out", str(plan)],
         "dose": lambda k: ["dose", SCENARIO, str(plan), "--out", str(folder / f"dose-{k}")],
         "dicom": lambda k: [
-            "dicom",
-            SCENARIO,
-            str(plan),
-            "--out",
-            str(folder / f"dicom-{k}"),
-            "--dwells",
-            str(dwells),
+            *("dicom", SCENARIO, str(plan), "--out", str(folder / f"dicom-{k}")),
+            *("--dwells", str(dwells)),
         ],
         "plan 1 mm": lambda k: ["plan", str(fine), "--out", str(folder / "plan-1mm.json")],
     }
+
+
+def measure(folder: Path, repeats: int, base: Path | None = None) -> list[dict[str, Any]]:
+    """Every case of the module docstring, timed: name, command, timing and figures. With
+    ``base`` (the root of another checkout), every run of this tree is followed by one of
+    ``base``'s, into its own folder, and its timing and figures go under ``"base"``."""
+    fine = fine_scenario(folder)
+    trees = {"now": None} | ({"base": base} if base is not None else {})
+    commands = {}
+    for name in trees:
+        (folder / name).mkdir()
+        commands[name] = case_commands(folder / name, fine)
     found = []
-    for name, arguments in cases.items():
-        record = {"case": name, "command": ["ribbonplan", *arguments(0)]}
-        record |= timed_process(arguments, repeats)
-        if name.startswith("plan"):
-            scenario = fine if name == "plan 1 mm" else SCENARIO
-            record |= plan_figures(scenario, Path(arguments(0)[3]))
+    for case, arguments in commands["now"].items():
+        record: dict[str, Any] = {"case": case, "command": ["ribbonplan", *arguments(0)]}
+        runs: dict[str, list[dict[str, Any]]] = {name: [] for name in trees}
+        for k in range(repeats):
+            for name, tree in trees.items():
+                run = commands[name][case]
+                runs[name].append(timed_process(lambda _, run=run, k=k: run(k), 1, tree))
+        for name in trees:
+            timing = merged(runs[name])
+            if case.startswith("plan"):
+                scenario = fine if case == "plan 1 mm" else SCENARIO
+                timing |= plan_figures(scenario, Path(commands[name][case](0)[3]))
+            record |= timing if name == "now" else {"base": timing}
         found.append(record)
-        print(f"{name}: {record['seconds']:.2f} s, {record['memory_mib']:.0f} MiB", flush=True)
+        then = f" (base {record['base']['seconds']:.2f} s)" if base is not None else ""
+        print(
+            f"{case}: {record['seconds']:.2f} s{then}, {record['memory_mib']:.0f} MiB", flush=True
+        )
     return found
 
 
+def merged(timings: list[dict[str, Any]]) -> dict[str, Any]:
+    """One timing of several of :func:`~benchmarks.one_core.timed_process`'s: the median of
+    all their runs (s), the runs and the largest memory (MiB)."""
+    runs = [seconds for timing in timings for seconds in timing["runs"]]
+    memory = max(timing["memory_mib"] for timing in timings)
+    return {"seconds": statistics.median(runs), "runs": runs, "memory_mib": memory}
+
+
 def table(cases: list[dict[str, Any]]) -> str:
-    """The markdown table of the cases against their goals."""
+    """The markdown table of the cases against their goals (and the base's times, when
+    measured)."""
     by_name = {case["case"]: case for case in cases}
-    ratio = by_name["plan 1 mm"]["seconds"] / by_name["plan"]["seconds"]
-    rows = ["| case | median s | MiB | goal | met |", "|---|---|---|---|---|"]
+    based = "base" in cases[0]
+    rows = [
+        "| case |" + (" base s |" if based else "") + " median s | MiB | goal | met |",
+        "|---|" + ("---|" if based else "") + "---|---|---|---|",
+    ]
     for name in ("inspect", "plan", "dose", "dicom"):
         case, goal = by_name[name], GOALS[name]
+        then = f" {case['base']['seconds']:.2f} |" if based else ""
         met = "yes" if case["seconds"] <= goal else "no"
         rows.append(
-            f"| {name} | {case['seconds']:.2f} | {case['memory_mib']:.0f} | <= {goal:g} s | {met} |"
+            f"| {name} |{then} {case['seconds']:.2f} | {case['memory_mib']:.0f} | <= {goal:g} s "
+            f"| {met} |"
         )
-    goal = GOALS["plan 1 mm / 2 mm"]
-    rows.append(
-        f"| plan 1 mm / 2 mm | {ratio:.2f}x | | <= {goal:g}x | {'yes' if ratio <= goal else 'no'} |"
-    )
+    ratio, goal = _ratio(by_name), GOALS["plan 1 mm / 2 mm"]
+    then = f" {_ratio(by_name, 'base'):.2f}x |" if based else ""
+    met = "yes" if ratio <= goal else "no"
+    rows.append(f"| plan 1 mm / 2 mm |{then} {ratio:.2f}x | | <= {goal:g}x | {met} |")
     return "\n".join(rows)
+
+
+def _ratio(by_name: dict[str, dict[str, Any]], tree: str | None = None) -> float:
+    """plan at 1 mm over plan at 2 mm, of this tree or of the ``base``."""
+    fine, coarse = by_name["plan 1 mm"], by_name["plan"]
+    if tree is not None:
+        fine, coarse = fine[tree], coarse[tree]
+    return fine["seconds"] / coarse["seconds"]
+
+
+@contextlib.contextmanager
+def checkout(revision: str | None, folder: Path) -> Iterator[Path | None]:
+    """A detached worktree of this repository at ``revision`` in ``folder`` (removed after),
+    or None without a revision."""
+    if revision is None:
+        yield None
+        return
+    tree = folder / "base-tree"
+    git = ["git", "worktree"]
+    subprocess.run([*git, "add", "--detach", "-q", str(tree), revision], check=True)
+    try:
+        yield tree
+    finally:
+        subprocess.run([*git, "remove", "--force", str(tree)], check=True)
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=3, help="runs of each case (median)")
     parser.add_argument("--out", default="docs/results/commands.json", help="raw results")
+    parser.add_argument(
+        "--base",
+        metavar="REV",
+        help="also time this git revision, each of its runs right after one of this tree's",
+    )
     args = parser.parse_args()
     pinned = pin_one_core()
     print(f"{machine()} ({pinned}); `{command('benchmarks.commands')}`\n", flush=True)
-    with tempfile.TemporaryDirectory() as folder:
-        cases = measure(Path(folder), args.repeats)
+    with tempfile.TemporaryDirectory() as folder, checkout(args.base, Path(folder)) as base:
+        cases = measure(Path(folder), args.repeats, base)
+        commit = _commit(args.base) if args.base else None
     document = {
         "machine": machine(),
         "pinned": pinned,
         "repeats": args.repeats,
         "goals": GOALS,
+        "commit": _commit("HEAD"),
+        "base": commit,
         "cases": cases,
     }
     Path(args.out).write_text(json.dumps(document, indent=1) + "\n")
     print(f"\n{table(cases)}\n\nraw results: {args.out}")
+
+
+def _commit(revision: str) -> str:
+    """The commit (hex) of a git revision of this repository."""
+    result = subprocess.run(["git", "rev-parse", revision], capture_output=True, text=True)
+    return result.stdout.strip()
 
 
 if __name__ == "__main__":

@@ -55,20 +55,27 @@ def command(module: str) -> str:
 
 
 def timed_process(
-    arguments: Callable[[int], Sequence[str]], repeats: int
+    arguments: Callable[[int], Sequence[str]], repeats: int, tree: Path | None = None
 ) -> dict[str, float | list[float]]:
     """The median wall time (s) of ``repeats`` fresh ``ribbonplan`` processes (run ``k``
     given ``arguments(k)``), on this process's cores (one, once :func:`pin_one_core` ran),
-    every run's time and the largest resident memory (MiB) of any of them.
+    every run's time and the largest resident memory (MiB) of any of them. With ``tree``
+    (a checkout's root), the processes run its ``ribbonplan`` package: first on the path,
+    and the working directory not on it (``PYTHONSAFEPATH``), which ``-m`` would put first.
 
     Raises:
         RuntimeError: a run exits non-zero (naming the command and its last line of stderr).
     """
     seconds, memory = [], 0.0
+    environment = dict(os.environ)
+    if tree is not None:
+        environment |= {"PYTHONPATH": str(tree), "PYTHONSAFEPATH": "1"}
     for k in range(repeats):
         command_line = [sys.executable, "-m", "ribbonplan.cli", *arguments(k)]
         started = time.perf_counter()
-        process = subprocess.Popen(command_line, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+        process = subprocess.Popen(
+            command_line, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, env=environment
+        )
         errors = process.stderr.read().decode(errors="replace") if process.stderr else ""
         _, status, usage = os.wait4(process.pid, 0)
         seconds.append(time.perf_counter() - started)
