@@ -39,7 +39,7 @@ def plan_dwell_points(problem: Problem, plan: Plan) -> np.ndarray:
     return np.vstack(parts) if parts else np.zeros((0, 3))
 
 
-def tumour_points(problem: Problem) -> np.ndarray:
+def tumour_points(problem: Problem, runs: list[np.ndarray] | None = None) -> np.ndarray:
     """(N, 3) grid points ``spacing * (i, j, k)`` (mm) inside any tumour, without duplicates,
     sorted lexicographically (as ``np.unique(..., axis=0)`` sorts); spacing
     ``problem.coverage_grid``.
@@ -50,7 +50,18 @@ def tumour_points(problem: Problem) -> np.ndarray:
     is that of testing every grid point of the tumour's bounding box with ``mesh.contains``
     (see :func:`~ribbonplan.geometry.inside.tumour_runs`). Points exactly on
     a surface count as outside, as they do for ``mesh.contains`` (except where it decides them
-    at random, see :func:`ribbonplan.geometry.inside.ray_contains`).
+    at random, see :func:`ribbonplan.geometry.inside.ray_contains`). ``runs``: the tumours'
+    runs when the caller has them (:func:`tumour_grid_runs`).
+    """
+    runs = tumour_grid_runs(problem) if runs is None else runs
+    if not runs:
+        return np.zeros((0, 3))
+    return run_points(np.vstack(runs)) * problem.coverage_grid
+
+
+def tumour_grid_runs(problem: Problem) -> list[np.ndarray]:
+    """Each tumour's (R, 4) runs of coverage-grid points inside it
+    (:func:`~ribbonplan.geometry.inside.tumour_runs`), within the work limit on grid points.
     """
     spacing = problem.coverage_grid
     boxes = sum(GridBox.around(t.mesh.bounds, spacing).size for t in problem.tumors)
@@ -61,10 +72,7 @@ def tumour_points(problem: Problem) -> np.ndarray:
         f"grid points in the tumours' bounding boxes at {spacing:g} mm",
         "a coarser coverage.grid",
     )
-    runs = [tumour_runs(tumour.mesh, spacing) for tumour in problem.tumors]
-    if not runs:
-        return np.zeros((0, 3))
-    return run_points(np.vstack(runs)) * spacing
+    return [tumour_runs(tumour.mesh, spacing) for tumour in problem.tumors]
 
 
 @dataclass(frozen=True)

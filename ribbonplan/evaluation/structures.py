@@ -27,13 +27,19 @@ import numpy as np
 import trimesh
 from scipy.spatial import cKDTree
 
-from ribbonplan.geometry.inside import grid_box_size, grid_points_inside, inside_mask, mark_inside
+from ribbonplan.geometry.inside import (
+    grid_box_size,
+    grid_points_inside,
+    inside_mask,
+    mark_inside,
+    run_points,
+)
 from ribbonplan.geometry.shapes import shape_mesh
 from ribbonplan.limits import check_work
 from ribbonplan.problem import Problem
 from ribbonplan.schema import Organ
 
-from .coverage import tumour_points
+from .coverage import tumour_grid_runs, tumour_points
 
 #: Spacing (mm) of the organ cells the LP's hard limits hold.
 ORGAN_LP_GRID = 2.0
@@ -107,11 +113,12 @@ def structures(problem: Problem) -> Structures:
     """The points of every structure of ``problem`` (see the module docstring); the organs'
     grids are checked against the work limits first, as the tumours' are."""
     meshes = organ_meshes(problem)
-    points = tumour_points(problem)
+    runs = tumour_grid_runs(problem)
+    points = tumour_points(problem, runs)
     mucosa, area, normals = mucosa_points(problem)
     return Structures(
         tumour_points=points,
-        tumour_labels=tumour_labels(problem, points),
+        tumour_labels=tumour_labels(problem, points, runs),
         tumour_names=[tumour.label for tumour in problem.tumors],
         spacing=problem.coverage_grid,
         organs=organ_points(problem, meshes),
@@ -122,15 +129,19 @@ def structures(problem: Problem) -> Structures:
     )
 
 
-def tumour_labels(problem: Problem, points: np.ndarray) -> np.ndarray:
+def tumour_labels(
+    problem: Problem, points: np.ndarray, runs: list[np.ndarray] | None = None
+) -> np.ndarray:
     """(N,) index (0-based, in the scenario's order) of the first tumour of ``problem`` whose
-    grid points (:func:`grid_points_inside`, the test behind the tumour points) hold each of
-    ``points`` (N, 3) (mm, on the coverage grid); -1 for a point in none."""
+    grid points (its runs, :func:`~.coverage.tumour_grid_runs`, the test behind the tumour
+    points; ``runs`` when the caller has them) hold each of ``points`` (N, 3) (mm, on the
+    coverage grid); -1 for a point in none."""
     spacing = problem.coverage_grid
+    runs = tumour_grid_runs(problem) if runs is None else runs
     index = np.rint(np.asarray(points, dtype=float).reshape(-1, 3) / spacing).astype(np.int64)
     labels = np.full(len(index), -1, dtype=int)
-    for k, tumour in enumerate(problem.tumors):
-        inside = _members(index, np.rint(grid_points_inside(tumour.mesh, spacing) / spacing))
+    for k, tumour_runs in enumerate(runs):
+        inside = _members(index, run_points(tumour_runs))
         labels[(labels < 0) & inside] = k
     return labels
 
