@@ -12,12 +12,14 @@ verified, through :func:`benchmarks.stages.run_stages`):
    ribbons of implant-fig8 optimized by each, for 1..6 channels per ribbon (``--seeds`` seeds)
    and for ``max_step`` 2, 1 and 0.5 mm (6 channels, seed 0): SQP and QP time, iterations,
    objective and validity, with each solver's time as a ratio to the first's on the same
-   ribbons (the machine is shared: ratios of interleaved runs are steadier than times).
+   ribbons (the machine is shared: ratios of interleaved runs are steadier than times);
+6. Clarabel with its iterative refinement and without (``SQPSettings.clarabel_refinement``,
+   off by default) on the same RRT ribbons of every built-in scenario.
 
 Runs on one core (BLAS threads 1, the process pinned to one CPU where the OS allows). Run from
 the repository root::
 
-    .venv/bin/python -m benchmarks.sqp [--sections 12345] [--rrt-time-limit 60] [--seeds 5]
+    .venv/bin/python -m benchmarks.sqp [--sections 123456] [--rrt-time-limit 60] [--seeds 5]
 """
 
 from __future__ import annotations
@@ -211,11 +213,43 @@ def section_solvers(time_limit: float, seeds: int) -> None:
         print(line, flush=True)
 
 
+def section_refinement(time_limit: float) -> None:
+    print(
+        "\n6. Clarabel with iterative refinement and without (the default), on the same RRT "
+        "ribbons (seed 0) of every built-in scenario: SQP and QP time (s), iterations, objective"
+    )
+    print(
+        f"{'case':<18}{'with: sqp s':>12}{'qp s':>7}{'its':>5}{'objective':>14}{'ok':>4}"
+        f"{'without':>10}{'qp s':>7}{'its':>5}{'objective':>14}{'ok':>4}{'change':>10}"
+    )
+    for name in builtin_scenarios():
+        problem = load_scenario(name)
+        if not problem.ribbons:  # a design's input
+            continue
+        rrt = plan_rrt(problem, RRTSettings(seed=0, time_limit=time_limit))
+        if not rrt.solved:
+            print(f"{name:<18}  RRT failed: {records.rrt_statuses(rrt)}", flush=True)
+            continue
+        cells, objectives = [], []
+        for refinement in (True, False):
+            settings = SQPSettings(clarabel_refinement=refinement)
+            result, _, report = optimized(problem, rrt, settings)
+            objectives.append(result.objective)
+            ok = "ok" if report.valid else "NO"
+            cells.append(
+                f"{result.time:{12 if refinement else 10}.2f}{result.qp_time:7.2f}"
+                f"{result.iterations:5d}{result.objective:14.10f}{ok:>4}"
+            )
+        change = objectives[1] - objectives[0]
+        print(f"{name:<18}{''.join(cells)}{change:10.1e}", flush=True)
+
+
 SECTIONS = {
     "1": section_scenarios,
     "2": section_modes,
     "3": section_initialisation,
     "4": section_table_one,
+    "6": section_refinement,
 }
 
 
@@ -223,7 +257,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(
         prog="python -m benchmarks.sqp", description=__doc__.splitlines()[0]
     )
-    parser.add_argument("--sections", default="12345", help="which sections to run (12345)")
+    parser.add_argument("--sections", default="123456", help="which sections to run (123456)")
     parser.add_argument("--seeds", type=int, default=5, help="seeds per channel count in 5 (5)")
     parser.add_argument(
         "--rrt-time-limit",
@@ -237,7 +271,7 @@ def main() -> None:
     print(f"command: {command('benchmarks.sqp')}")
     started = time.perf_counter()
     if set(args.sections) - set(SECTIONS) - {"5"}:
-        parser.error(f"--sections: each of 1..5, got {args.sections!r}")
+        parser.error(f"--sections: each of 1..6, got {args.sections!r}")
     for key in args.sections:
         if key == "5":
             section_solvers(args.rrt_time_limit, args.seeds)

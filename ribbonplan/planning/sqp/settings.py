@@ -73,7 +73,8 @@ class SQPSettings:
             is still used).
         clarabel_refinement: Clarabel's iterative refinement of each linear solve. Off, a QP
             costs about a third less in as many Clarabel iterations, and the plans' objectives
-            agree with it on to about 1e-8 on every built-in scenario (issue 26's note).
+            agree to about 1e-8 on every built-in scenario (``python -m benchmarks.sqp
+            --sections 6``).
         snap_angle: turns and twists (rad) below this are rounded to zero at the end if the
             ribbon stays feasible (see :func:`~ribbonplan.planning.sqp.optimize`).
     """
