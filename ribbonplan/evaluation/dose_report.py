@@ -38,11 +38,10 @@ from ribbonplan.dose.statistics import (
     dose_statistics,
     homogeneity,
 )
-from ribbonplan.geometry.inside import inside_mask
 from ribbonplan.limits import check_work
 from ribbonplan.problem import Problem
 
-from .structures import OrganPoints, Structures
+from .structures import OrganPoints, Structures, tissue_mask
 
 #: Spacing (mm) of the grid that measures the normal tissue.
 NORMAL_GRID = 2.0
@@ -215,10 +214,7 @@ def reachable_points(
     kept = cells[kernel.dose_bound(centres, radius, times) >= level]
     offsets = np.argwhere(np.ones((CELL_POINTS,) * 3, dtype=bool))
     index = (kept[:, None, :] * CELL_POINTS + offsets[None]).reshape(-1, 3)
-    tissue = ~inside_mask(problem.implant.mesh, spacing, low, shape)
-    for tumour in problem.tumors:
-        tissue &= ~inside_mask(tumour.mesh, spacing, low, shape)
-    index = index[tissue[tuple(index.T)]]
+    index = index[tissue_mask(problem, spacing, low, shape)[tuple(index.T)]]
     return (index + low) * spacing
 
 

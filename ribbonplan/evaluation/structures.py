@@ -216,6 +216,18 @@ def mucosa_points(problem: Problem) -> tuple[np.ndarray, float, np.ndarray]:
     return np.asarray(points[keep], dtype=float), area, np.asarray(normals, dtype=float)
 
 
+def tissue_mask(
+    problem: Problem, spacing: float, low: np.ndarray, shape: tuple[int, int, int]
+) -> np.ndarray:
+    """(nx, ny, nz) bool: whether each grid point ``spacing * (low + (i, j, k))`` (mm; ``low``
+    (3,) integer grid coordinates of the first point) is normal tissue, outside the implant
+    and every tumour (:func:`~ribbonplan.geometry.inside.inside_mask`)."""
+    covered = inside_mask(problem.implant.mesh, spacing, low, shape)
+    for tumour in problem.tumors:
+        mark_inside(covered, tumour.mesh, spacing, low)
+    return ~covered
+
+
 def falloff_points(problem: Problem, tumour: np.ndarray) -> np.ndarray:
     """(F, 3) grid points :data:`FALLOFF_GRID` mm apart (mm) outside the implant and the
     tumours and within :data:`FALLOFF_MARGIN` mm of a tumour point of ``tumour`` (N, 3)."""
@@ -232,11 +244,7 @@ def falloff_points(problem: Problem, tumour: np.ndarray) -> np.ndarray:
         "normal-tissue points around the tumours",
         "smaller tumours",
     )
-    covered = inside_mask(problem.implant.mesh, spacing, low, shape)
-    for shape_geometry in problem.tumors:
-        mark_inside(covered, shape_geometry.mesh, spacing, low)
-    index = np.argwhere(~covered)
-    points = (index + low) * spacing
+    points = (np.argwhere(tissue_mask(problem, spacing, low, shape)) + low) * spacing
     # The tree's shape changes how fast the nearest distances are found, not what they are;
     # midpoint splits of unshrunk cells were measured faster on these grid points (``python -m
     # benchmarks.dose`` times the structures' points).
