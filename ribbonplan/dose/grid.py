@@ -121,15 +121,7 @@ def plan_dose_grid(
     pairs at a time (:meth:`~ribbonplan.dose.kernel.DwellKernel.dose`), within the work
     limits (:func:`dose_grid_axes`, which names ``dwells_field``)."""
     axes, spacing = dose_grid_axes(problem, dwells, spacing, dwells_field)
-    active = DwellPlan(
-        scenario=dwells.scenario,
-        source=dwells.source,
-        air_kerma_strength=dwells.air_kerma_strength,
-        prescription=dwells.prescription,
-        dwells=tuple(d for d in dwells.dwells if d.time > 0),
-    )
-    points = grid_points(axes)
-    dose = dose_at(points, active)
+    dose = dose_at(grid_points(axes), dwells)  # the kernel evaluates the loaded dwells only
     sizes = [len(a) for a in axes]
     return DoseGrid(axes, spacing, dose.reshape(sizes[::-1]).transpose())
 
