@@ -10,15 +10,24 @@ verify`` (not timed) and its objective and SQP iterations recorded, so that a fa
 can be compared with an earlier one on the plans it makes. With ``--base REV``, a detached
 git worktree of that revision is timed too, each of its runs right after one of this tree's
 (with its own outputs and its own plans), so that a shared machine's drift over the minutes of
-a run falls on both alike. Raw results go to ``docs/results/commands.json``; times s, memory
-MiB, objectives rad^2. Run from the repository root::
+a run falls on both alike. Beside each case goes its floor: a fresh process that imports
+what the command imports (found by python's ``-X importtime``) and does nothing else, with
+ribbonplan's modules and without them. Raw results go to ``docs/results/commands.json``;
+times s, memory MiB, objectives rad^2. Run from the repository root::
 
     .venv/bin/python -m benchmarks.commands [--repeats 3] [--base REV] [--out FILE.json]
 """
 
 from __future__ import annotations
 
-from benchmarks.one_core import command, machine, pin_one_core, timed_process  # first
+from benchmarks.one_core import (  # first
+    command,
+    environment_of,
+    machine,
+    pin_one_core,
+    timed_process,
+    timed_python,
+)
 
 # isort: split
 import argparse
@@ -28,7 +37,7 @@ import statistics
 import subprocess
 import sys
 import tempfile
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -107,12 +116,61 @@ def measure(folder: Path, repeats: int, base: Path | None = None) -> list[dict[s
                 scenario = fine if case == "plan 1 mm" else SCENARIO
                 timing |= plan_figures(scenario, Path(commands[name][case](0)[3]))
             record |= timing if name == "now" else {"base": timing}
+        record["imports"] = import_floor(commands["now"][case](repeats), repeats)
         found.append(record)
         then = f" (base {record['base']['seconds']:.2f} s)" if base is not None else ""
+        floor = record["imports"]["seconds"]
         print(
-            f"{case}: {record['seconds']:.2f} s{then}, {record['memory_mib']:.0f} MiB", flush=True
+            f"{case}: {record['seconds']:.2f} s{then}, {record['memory_mib']:.0f} MiB, "
+            f"its imports alone {floor:.2f} s",
+            flush=True,
         )
     return found
+
+
+def import_floor(arguments: Sequence[str], repeats: int) -> dict[str, Any]:
+    """How long a fresh process takes (median of ``repeats``, s) to import what the command
+    ``ribbonplan <arguments>`` imports and do nothing else: every module (``"seconds"``), and
+    only the libraries, every module but ribbonplan's own (``"libraries_seconds"``), with
+    the libraries' names. No command can be faster than its ``"seconds"``."""
+    ours, libraries = imported_modules(arguments)
+    every = timed_python(lambda _: ["-c", "import " + ", ".join(ours + libraries)], repeats)
+    alone = timed_python(lambda _: ["-c", "import " + ", ".join(libraries)], repeats)
+    return {
+        "seconds": every["seconds"],
+        "runs": every["runs"],
+        "libraries_seconds": alone["seconds"],
+        "libraries_runs": alone["runs"],
+        "libraries": libraries,
+    }
+
+
+def imported_modules(arguments: Sequence[str]) -> tuple[list[str], list[str]]:
+    """The modules one run of ``ribbonplan <arguments>`` imports, from python's ``-X
+    importtime`` report: ribbonplan's own that no other module imported, and the others that
+    the process or one of ribbonplan's modules imported (each with what it imports)."""
+    run = [sys.executable, "-X", "importtime", "-m", "ribbonplan.cli", *arguments]
+    report = subprocess.run(
+        run, capture_output=True, text=True, check=True, env=environment_of(None)
+    ).stderr
+    pending: dict[int, list[str]] = {}
+    imported_by: list[tuple[str, str]] = []  # importtime prints the imported before the importer
+    for line in report.splitlines():
+        if not line.startswith("import time:") or "[us]" in line:
+            continue
+        label = line.rsplit("|", 1)[1]
+        depth, name = (len(label) - len(label.lstrip()) - 1) // 2, label.strip()
+        imported_by += [(name, child) for child in pending.pop(depth + 1, [])]
+        pending.setdefault(depth, []).append(name)
+    top = [name for name in pending.get(0, []) if not name.endswith("__main__")]
+    ours = [name for name in top if _ours(name)]
+    libraries = [name for name in top if not _ours(name)]
+    libraries += [child for parent, child in imported_by if _ours(parent) and not _ours(child)]
+    return ours, list(dict.fromkeys(libraries))
+
+
+def _ours(module: str) -> bool:
+    return module == "ribbonplan" or module.startswith("ribbonplan.")
 
 
 def merged(timings: list[dict[str, Any]]) -> dict[str, Any]:
@@ -124,26 +182,29 @@ def merged(timings: list[dict[str, Any]]) -> dict[str, Any]:
 
 
 def table(cases: list[dict[str, Any]]) -> str:
-    """The markdown table of the cases against their goals (and the base's times, when
-    measured)."""
+    """The markdown table of the cases against their goals, with the time of importing what
+    each imports (and the base's times, when measured)."""
     by_name = {case["case"]: case for case in cases}
     based = "base" in cases[0]
     rows = [
-        "| case |" + (" base s |" if based else "") + " median s | MiB | goal | met |",
-        "|---|" + ("---|" if based else "") + "---|---|---|---|",
+        "| case |" + (" base s |" if based else "") + " median s | MiB | imports s | libraries s "
+        "| goal | met |",
+        "|---|" + ("---|" if based else "") + "---|---|---|---|---|---|",
     ]
     for name in ("inspect", "plan", "dose", "dicom"):
         case, goal = by_name[name], GOALS[name]
         then = f" {case['base']['seconds']:.2f} |" if based else ""
         met = "yes" if case["seconds"] <= goal else "no"
+        floor = case["imports"]
         rows.append(
-            f"| {name} |{then} {case['seconds']:.2f} | {case['memory_mib']:.0f} | <= {goal:g} s "
+            f"| {name} |{then} {case['seconds']:.2f} | {case['memory_mib']:.0f} "
+            f"| {floor['seconds']:.2f} | {floor['libraries_seconds']:.2f} | <= {goal:g} s "
             f"| {met} |"
         )
     ratio, goal = _ratio(by_name), GOALS["plan 1 mm / 2 mm"]
     then = f" {_ratio(by_name, 'base'):.2f}x |" if based else ""
     met = "yes" if ratio <= goal else "no"
-    rows.append(f"| plan 1 mm / 2 mm |{then} {ratio:.2f}x | | <= {goal:g}x | {met} |")
+    rows.append(f"| plan 1 mm / 2 mm |{then} {ratio:.2f}x | | | | <= {goal:g}x | {met} |")
     return "\n".join(rows)
 
 

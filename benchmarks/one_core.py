@@ -66,15 +66,23 @@ def timed_process(
     Raises:
         RuntimeError: a run exits non-zero (naming the command and its last line of stderr).
     """
+    return timed_python(lambda k: ["-m", "ribbonplan.cli", *arguments(k)], repeats, tree)
+
+
+def timed_python(
+    arguments: Callable[[int], Sequence[str]], repeats: int, tree: Path | None = None
+) -> dict[str, float | list[float]]:
+    """:func:`timed_process` of fresh ``python`` processes given ``arguments(k)``, e.g.
+    ``["-c", "import numpy"]``."""
     seconds, memory = [], 0.0
-    environment = dict(os.environ)
-    if tree is not None:
-        environment |= {"PYTHONPATH": str(tree), "PYTHONSAFEPATH": "1"}
     for k in range(repeats):
-        command_line = [sys.executable, "-m", "ribbonplan.cli", *arguments(k)]
+        command_line = [sys.executable, *arguments(k)]
         started = time.perf_counter()
         process = subprocess.Popen(
-            command_line, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, env=environment
+            command_line,
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.PIPE,
+            env=environment_of(tree),
         )
         errors = process.stderr.read().decode(errors="replace") if process.stderr else ""
         _, status, usage = os.wait4(process.pid, 0)
@@ -82,5 +90,14 @@ def timed_process(
         memory = max(memory, usage.ru_maxrss / 1024.0)
         if os.waitstatus_to_exitcode(status) != 0:
             last = (errors.strip().splitlines() or [""])[-1]
-            raise RuntimeError(f"ribbonplan {shlex.join(arguments(k))} failed: {last}")
+            raise RuntimeError(f"python {shlex.join(arguments(k))} failed: {last}")
     return {"seconds": statistics.median(seconds), "runs": seconds, "memory_mib": memory}
+
+
+def environment_of(tree: Path | None) -> dict[str, str]:
+    """This process's environment, for a child that imports the ``ribbonplan`` of ``tree``
+    (a checkout's root; None: the installed one)."""
+    environment = dict(os.environ)
+    if tree is not None:
+        environment |= {"PYTHONPATH": str(tree), "PYTHONSAFEPATH": "1"}
+    return environment

@@ -186,4 +186,14 @@ def test_a_design_that_cannot_keep_the_limits_is_refused(tmp_path):
     out = tmp_path / "out"
     code, errors = run_design(tight, out)
     assert code == 6 and "rectum D2cc <= 1 Gy" in errors and "V100 at" in errors
+    assert "below --min-v100 95%" in errors and "--allow-missed-limits writes" in errors
+    assert not out.exists()
+
+
+@pytest.mark.parametrize("value", ["1.5", "-0.1", "nan"])
+def test_a_min_v100_that_is_not_a_fraction_is_refused_before_any_work(tmp_path, value):
+    out = tmp_path / "out"
+    code, errors = run_design("design-oar", out, "--min-v100", value)
+    assert code == 1 and errors.count("\n") == 1, errors
+    assert errors.startswith("ribbonplan design: error: --min-v100: must be a")
     assert not out.exists()

@@ -1,8 +1,8 @@
 """``ribbonplan design SCENARIO --out DIR``: place the dwell groups from the dose, plan and
 verify their ribbons, dose them, and write the designed scenario, its plan, its dose and the
-design's report (:mod:`ribbonplan.design`). When the organ limits leave V100 below 95 %, the
-command names the binding limit and the V100 it reached, writes nothing and exits 6, unless
-``--allow-missed-limits``."""
+design's report (:mod:`ribbonplan.design`). When the organ limits leave V100 below
+``--min-v100`` (95 % by default), the command names the binding limit and the V100 it
+reached, writes nothing and exits 6, unless ``--allow-missed-limits``."""
 
 from __future__ import annotations
 
@@ -29,12 +29,12 @@ from .common import (
 )
 
 #: The options of the library parameters its errors may name.
-FLAGS = flags_of("workers", "scheduler", "allow_missed_limits")
+FLAGS = flags_of("workers", "scheduler", "min_v100", "allow_missed_limits")
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """SCENARIO, ``--out``, ``--seed``, ``--time-limit``, ``--workers``, ``--scheduler``,
-    ``--allow-missed-limits`` and ``-q``."""
+    ``--min-v100``, ``--allow-missed-limits`` and ``-q``."""
     defaults = DesignOptions()
     parser.add_argument("scenario", metavar="SCENARIO", help="scenario with a design block")
     parser.add_argument("--out", required=True, type=Path, metavar="DIR", help="output folder")
@@ -66,9 +66,17 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="run them on the Dask cluster of this scheduler (needs ribbonplan[dask])",
     )
     parser.add_argument(
+        "--min-v100",
+        type=number,
+        default=defaults.min_v100,
+        metavar="F",
+        help="least V100 (fraction) the organ limits may leave the design's dose "
+        f"(default {defaults.min_v100:g})",
+    )
+    parser.add_argument(
         "--allow-missed-limits",
         action="store_true",
-        help="write the design even when the organ limits leave V100 below 95 %%",
+        help="write the design even when the organ limits leave V100 below --min-v100",
     )
     quiet_argument(parser)
 
@@ -85,6 +93,7 @@ def run(args: argparse.Namespace) -> int:
         time_limit=args.time_limit,
         workers=args.workers,
         scheduler=args.scheduler,
+        min_v100=args.min_v100,
     )
     say = None if args.quiet else (lambda text: print(f"design: {text}", file=sys.stderr))
     with naming_file(problem.source):

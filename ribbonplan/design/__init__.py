@@ -36,7 +36,7 @@ import numpy as np
 from ribbonplan.dose import load_source
 from ribbonplan.dose.kernel import DwellKernel
 from ribbonplan.errors import InputError
-from ribbonplan.evaluation.dose import DoseOptions, DoseResult
+from ribbonplan.evaluation.dose import DEFAULT_MIN_V100, DoseOptions, DoseResult, check_options
 from ribbonplan.evaluation.structures import Structures, structures
 from ribbonplan.parallel import check_workers, map_ordered
 from ribbonplan.planning.rrt import RRTSettings
@@ -71,7 +71,7 @@ class DesignOptions:
     time_limit: float = 30.0
     workers: int | None = 1
     scheduler: str | None = None
-    min_v100: float = 0.95
+    min_v100: float = DEFAULT_MIN_V100
 
 
 @dataclass(frozen=True)
@@ -91,7 +91,7 @@ class DesignResult:
     report: dict[str, Any]
 
 
-def dose_options(problem: Problem, min_v100: float = 0.95) -> DoseOptions:
+def dose_options(problem: Problem, min_v100: float = DEFAULT_MIN_V100) -> DoseOptions:
     """The dose options of the scenario's design block (``ribbonplan dose``'s otherwise)."""
     block = problem.scenario.design
     return DoseOptions(
@@ -150,8 +150,8 @@ def design(
 
     Raises:
         InputError: the design block or the scenario cannot be designed (naming the field),
-            ``workers`` is below 1 or above the cores, or no ribbon could be placed and
-            routed.
+            ``workers`` is below 1 or above the cores, ``min_v100`` is not a fraction, or no
+            ribbon could be placed and routed.
     """
     options = options or DesignOptions()
     say = progress or (lambda _text: None)
@@ -159,6 +159,7 @@ def design(
         check_workers(options.workers)
     check_design(problem)
     dosing = dose_options(problem, options.min_v100)
+    check_options(dosing)
     found = structures(problem)
     candidates = make_candidates(problem, found, options)
     say(f"{len(candidates)} candidate groups beside {len(problem.tumors)} tumours")
