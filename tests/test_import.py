@@ -39,9 +39,11 @@ def run_import(folder: Path, out: Path, *rois: str) -> tuple[int, str]:
     return code, errors.getvalue()
 
 
-def meshes(folder: Path) -> dict[str, trimesh.Trimesh]:
-    """The scenario's STL files by stem, each checked watertight."""
-    found = {p.stem: trimesh.load(p) for p in sorted(folder.glob("*.stl"))}
+def meshes(folder: Path, name: str) -> dict[str, trimesh.Trimesh]:
+    """The STL files of the scenario ``name`` by stem (``implant``, ...: without the
+    ``<name>-`` of their file names), each checked watertight."""
+    files = sorted(folder.glob(f"{name}-*.stl"))
+    found = {p.stem.removeprefix(f"{name}-"): trimesh.load(p) for p in files}
     assert all(m.is_watertight and m.volume > 0 for m in found.values())
     return found
 
@@ -72,7 +74,7 @@ def test_an_exported_study_comes_back(exported, tmp_path):
     assert code == 0, errors
     scenario = load_scenario(tmp_path / "study.yaml")
     assert scenario.scenario.organs[0].d2cc == 7.5 and not scenario.ribbons
-    got = meshes(tmp_path)
+    got = meshes(tmp_path, "study")
     truth = {
         "implant": problem.implant.mesh,
         "tumour-1": problem.tumors[0].mesh,
@@ -81,6 +83,19 @@ def test_an_exported_study_comes_back(exported, tmp_path):
     for name, mesh in truth.items():
         assert got[name].volume == pytest.approx(mesh.volume, rel=0.02), name
         assert np.linalg.norm(got[name].center_mass - mesh.center_mass) < 0.5, name
+
+
+def test_two_studies_imported_into_one_folder_keep_their_own_meshes(exported, tmp_path):
+    study, problem = exported
+    imports = {"whole": ("implant", "--tumour", "tumour 1"), "small": ("tumour 1",)}
+    for name, (implant, *rois) in imports.items():
+        code, errors = run_import(study, tmp_path, "--implant", implant, *rois, "--name", name)
+        assert code == 0, errors
+    whole, small = load_scenario(tmp_path / "whole.yaml"), load_scenario(tmp_path / "small.yaml")
+    assert set(meshes(tmp_path, "whole")) == {"implant", "tumour-1"}
+    assert set(meshes(tmp_path, "small")) == {"implant"}
+    assert whole.implant.mesh.volume == pytest.approx(problem.implant.mesh.volume, rel=0.02)
+    assert small.implant.mesh.volume == pytest.approx(problem.tumors[0].mesh.volume, rel=0.05)
 
 
 def write_ct(folder: Path, origin, spacing, shape, **change) -> list[Path]:
@@ -164,7 +179,7 @@ def test_a_study_of_another_program_imports_within_its_volumes(third_party, tmp_
         "phantom",
     )
     assert code == 0, errors
-    got = meshes(tmp_path)
+    got = meshes(tmp_path, "phantom")
     for name, volume in TRUE_VOLUMES.items():
         assert got[name].volume == pytest.approx(volume, rel=0.02 if name == "implant" else 0.05)
     # LPS (5, -3, 15) is RAS (-5, 3, 15), as the exporter maps it back

@@ -179,7 +179,7 @@ def import_study(folder: Path | str, out_dir: Path | str, request: Request, name
     grid = ct_grid(files, _referenced_series(rtstruct))
     out_dir = Path(out_dir)
     with staged_directory(out_dir) as staging:
-        shapes, implant = _shapes(path, rtstruct, grid, request, staging)
+        shapes, implant = _shapes(path, rtstruct, grid, request, staging, name)
         entry = flat_entry(implant) if request.entry == "auto" else disk_entry(request.entry)
         document = _document(name, shapes, entry, request)
         scenario = staging / f"{name}.yaml"
@@ -200,20 +200,21 @@ def _referenced_series(rtstruct) -> str | None:
 
 
 def _shapes(
-    path, rtstruct, grid: CTGrid, request: Request, folder: Path
+    path, rtstruct, grid: CTGrid, request: Request, folder: Path, name: str
 ) -> tuple[dict[str, Any], trimesh.Trimesh]:
-    """The scenario's shapes of every requested ROI, their meshes written into ``folder``,
-    and the implant's mesh."""
+    """The scenario's shapes of every requested ROI, their meshes written into ``folder``
+    (``<name>-implant.stl``, ...: another scenario's in the same folder are left alone), and
+    the implant's mesh."""
 
-    def shape(name: str, option: str, label: str) -> tuple[dict[str, Any], list[trimesh.Trimesh]]:
+    def shape(roi: str, option: str, label: str) -> tuple[dict[str, Any], list[trimesh.Trimesh]]:
         parts = field_meshes(
-            *roi_field(roi_contours(path, rtstruct, grid, name, option), grid), grid
+            *roi_field(roi_contours(path, rtstruct, grid, roi, option), grid), grid
         )
         if not parts:
-            raise InputError(option, f"ROI {name!r} encloses no CT voxel centre")
+            raise InputError(option, f"ROI {roi!r} encloses no CT voxel centre")
         files = []
         for k, part in enumerate(parts):
-            file = f"{label}{'' if len(parts) == 1 else f'-{k + 1}'}.stl"
+            file = f"{name}-{label}{'' if len(parts) == 1 else f'-{k + 1}'}.stl"
             part.export(folder / file)
             files.append({"mesh": {"path": file}})
         return (files[0] if len(files) == 1 else {"union": files}), parts
