@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import trimesh
+import yaml
 
 from ribbonplan.channels import plan_channels
 from ribbonplan.cli import main
@@ -24,11 +25,17 @@ from ribbonplan.exporters.stl import LUMEN_SIDES, PLANE_GAP, corner_radius, off_
 from ribbonplan.exporters.table import COLUMNS as CHANNEL_COLUMNS
 from ribbonplan.geometry.ribbon import dwell_points
 from ribbonplan.io.plan import read_plan, write_plan
-from ribbonplan.io.scenario import load_scenario
+from ribbonplan.io.scenario import (
+    build_problem,
+    load_scenario,
+    parse_scenario,
+    resolve_scenario_path,
+)
 from ribbonplan.printing import profile_with
 from ribbonplan.schema import Printing
 from ribbonplan.status import FAILED
 from ribbonplan.testing import plan_of, steps_to_entry
+from ribbonplan.verifier import verify_plan
 
 LUMEN = Printing().lumen  # the default profile's: 1.75 mm for a 1.65 mm catheter
 DATA = Path(__file__).parent / "data"
@@ -308,6 +315,30 @@ def test_lumens_merging_across_the_pitch_are_refused(twisted, tmp_path):
             problem, plan, tmp_path / "wide", ExportOptions(printing=wide, allow_thin_walls=True)
         )
     assert not (tmp_path / "wide").exists()
+
+
+def test_lumens_merging_across_ribbons_are_refused(tmp_path):
+    # Two one-channel ribbons 1 mm thick, their faces 0.6 mm apart (clearance 0.5): a 2 mm
+    # lumen bulges 0.5 mm out of each, and the two lumens overlap by 0.4 mm. The export once
+    # wrote that print with --allow-thin-walls (one channel, two lumens).
+    document = yaml.safe_load(resolve_scenario_path("multi-ribbon").read_text())
+    document["channel"] = {"pitch": 3.0, "thickness": 1.0}
+    first = document["ribbons"][0]
+    document["ribbons"] = [
+        first | {"name": name, "channels": 1, "start": first["start"] | {"position": [x, 0, 80]}}
+        for name, x in (("r1", -0.8), ("r2", 0.8))
+    ]
+    problem = build_problem(parse_scenario(document), None)
+    plan = plan_of(problem, [steps_to_entry(problem, spec) for spec in problem.ribbons])
+    assert verify_plan(problem, plan).valid
+    wide = ExportOptions(printing=Printing(catheter=1.6, lumen=2.0), allow_thin_walls=True)
+    expected = r"^lumen: 2 mm leaves no wall between ch01 \(r1\[0\]\) and ch02 \(r2\[0\]\) \(-0\.4"
+    with pytest.raises(InputError, match=expected):
+        export_plan(problem, plan, tmp_path / "wide", wide)
+    assert not (tmp_path / "wide").exists()
+    narrow = ExportOptions(printing=Printing(catheter=1.0, lumen=1.1), allow_thin_walls=True)
+    report = export_plan(problem, plan, tmp_path / "narrow", narrow)
+    assert 0 < report.walls.between_lumens < 0.6
 
 
 def test_twisted_channels_follow_the_binormal(twisted, tmp_path):

@@ -51,6 +51,7 @@ from .stl import (
     check_lumen_pitch,
     corner_radius,
     implant_with_channels,
+    lumen_field,
     ribbon_solids,
     united_lumens,
     write_stl,
@@ -185,6 +186,26 @@ def check_export(problem: Problem, printing: Printing, transfer_tube: float) -> 
     return check_transfer_tube(transfer_tube)
 
 
+def check_walls_exist(problem: Problem, walls: Walls, lumen: float) -> None:
+    """Raise InputError (naming the lumen as :func:`~.stl.check_lumen_pitch` does) when two
+    lumens of ``lumen`` mm touch or overlap, or one reaches the implant's outer surface: the
+    print would join two channels or open one to the tissue, thin walls allowed or not."""
+    broken = [wall for wall in walls.thin if wall.thickness <= 0]
+    if not broken:
+        return
+    wall = broken[0]  # the thinnest
+    what = "the lumens touch or overlap" if wall.second else "the lumen reaches the surface"
+    others = f", and {len(broken) - 1} more walls" if len(broken) > 1 else ""
+    field, file = lumen_field(problem, lumen)
+    raise InputError(
+        field,
+        f"{lumen:g} mm leaves no wall {wall.describe()} ({wall.thickness:.3f} mm: {what}"
+        f"{others}); no wall is no thin wall: a narrower lumen, or thicker ribbons or a "
+        "larger clearance in the scenario",
+        file,
+    )
+
+
 def export_plan(
     problem: Problem, plan: Plan, out_dir: str | Path, options: ExportOptions | None = None
 ) -> ExportReport:
@@ -196,7 +217,8 @@ def export_plan(
     lumen is the diameter cut.
 
     Raises:
-        InputError: the lumen diameter or the transfer tube length is unusable, the plan has
+        InputError: the lumen diameter or the transfer tube length is unusable, two lumens
+            touch or one reaches the outer surface (:func:`check_walls_exist`), the plan has
             no solved ribbon, or a plan ribbon does not match the scenario.
         ThinWallError: a wall is thinner than the profile's ``min_wall`` (nothing is written)
             and ``allow_thin_walls`` is False.
@@ -210,6 +232,7 @@ def export_plan(
         raise InputError("ribbons", "the plan has no solved ribbon to export")
     channels = plan_channels(problem, plan, corner_radius(lumen))
     walls = measure_walls(problem, channels, lumen, WALL_REPORT_FACTOR * printing.min_wall)
+    check_walls_exist(problem, walls, lumen)
     thin = walls.below(printing.min_wall)
     if thin and not options.allow_thin_walls:
         raise ThinWallError(thin, printing.min_wall)
