@@ -98,6 +98,31 @@ def test_two_studies_imported_into_one_folder_keep_their_own_meshes(exported, tm
     assert small.implant.mesh.volume == pytest.approx(problem.tumors[0].mesh.volume, rel=0.05)
 
 
+def test_a_name_with_a_path_in_it_stays_in_the_output_folder(exported, tmp_path):
+    study, _ = exported
+    out = tmp_path / "deep" / "out"
+    code, errors = run_import(study, out, "--implant", "implant", "--name", "../../escape")
+    assert code == 0, errors
+    assert sorted(p.name for p in out.iterdir()) == [
+        "_._.._escape-implant.stl",
+        "_._.._escape.yaml",
+    ]
+    assert not list(tmp_path.glob("**/escape*"))
+    assert load_scenario(out / "_._.._escape.yaml").name == "../../escape"
+
+
+@pytest.mark.parametrize(
+    "name, problem",
+    [("", "must not be empty"), ("a\x1bb", "has the control or unprintable character")],
+)
+def test_an_unusable_name_is_one_line(exported, tmp_path, name, problem):
+    study, _ = exported
+    code, errors = run_import(study, tmp_path / "out", "--implant", "implant", "--name", name)
+    assert code == 1 and errors.count("\n") == 1, errors
+    assert errors.startswith(f"ribbonplan import: error: --name: {problem}")
+    assert not (tmp_path / "out").exists()
+
+
 def write_ct(folder: Path, origin, spacing, shape, **change) -> list[Path]:
     """An axial CT series (pydicom, zero pixels, slices written top first) of ``shape`` (nx,
     ny, nz) voxels at ``spacing`` (mm) from ``origin`` (LPS, mm); ``change`` sets attributes

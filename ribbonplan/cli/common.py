@@ -57,6 +57,7 @@ PARAMETER_FLAGS = {
     "material_hu": "--material-hu",
     "min_dwell_time": "--min-dwell-time",
     "min_v100": "--min-v100",
+    "name": "--name",
     "obstacles": "--obstacle",
     "organs": "--organ",
     "patient_id": "--patient-id",

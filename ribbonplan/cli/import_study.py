@@ -8,12 +8,12 @@ from pathlib import Path
 
 from ribbonplan import checks
 from ribbonplan.errors import InputError
-from ribbonplan.io.dicom_import import Request, import_study
+from ribbonplan.io.dicom_import import Request, check_name, import_study, scenario_file_name
 
 from .common import EXIT_OK, check_output, flags_of, stdout_console
 
 #: The options of the library parameters its errors may name.
-FLAGS = flags_of("entry", "implant", "tumours", "organs", "obstacles")
+FLAGS = flags_of("entry", "implant", "tumours", "organs", "obstacles", "name")
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -60,7 +60,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "flat face) or a disk in mm (default auto)",
     )
     parser.add_argument(
-        "--name", metavar="NAME", help="the scenario's name and file (default: the folder's)"
+        "--name",
+        metavar="NAME",
+        help="the scenario's name (default: the folder's); its file is NAME.yaml, characters "
+        "other than letters, digits, '.', '_' and '-' as '_'",
     )
 
 
@@ -81,11 +84,12 @@ def run(args: argparse.Namespace) -> int:
         obstacles=tuple(args.obstacle),
         entry=args.entry,
     )
-    name = args.name or args.dicom_dir.resolve().name or "imported"
+    name = args.name if args.name is not None else args.dicom_dir.resolve().name or "imported"
+    check_name(name)
     source, out = args.dicom_dir.resolve(), args.out.resolve()
     if out == source or source in out.parents:
         raise InputError("--out", f"{args.out} is inside DICOM_DIR; write elsewhere")
-    check_output(args, None, args.out, folder=True, writes=[f"{name}.yaml"])
+    check_output(args, None, args.out, folder=True, writes=[scenario_file_name(name)])
     written = import_study(args.dicom_dir, args.out, request, name)
     stdout_console().print(f"wrote {written} and its meshes", highlight=False)
     return EXIT_OK

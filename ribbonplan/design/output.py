@@ -11,7 +11,7 @@ from pathlib import Path
 import yaml
 
 from ribbonplan.exporters.dose_folder import write_dose_folder
-from ribbonplan.io.files import staged_directory
+from ribbonplan.io.files import file_stem, staged_directory
 from ribbonplan.io.plan import write_plan
 from ribbonplan.problem import Problem
 
@@ -25,8 +25,10 @@ DOSE = "dose"
 
 
 def output_names(name: str) -> tuple[str, ...]:
-    """The entries the design of scenario ``name`` writes into its folder."""
-    return (f"{name}-design.yaml", f"{name}-design.plan.json", f"{DOSE}/", REPORT)
+    """The entries the design of scenario ``name`` writes into its folder (the name as
+    :func:`~ribbonplan.io.files.file_stem` makes it a file name)."""
+    stem = file_stem(name)
+    return (f"{stem}-design.yaml", f"{stem}-design.plan.json", f"{DOSE}/", REPORT)
 
 
 def write_design(source: Problem, result: DesignResult, out_dir: Path | str) -> list[Path]:

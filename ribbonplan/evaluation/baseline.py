@@ -42,7 +42,6 @@ from __future__ import annotations
 import copy
 import math
 import os
-import re
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -52,7 +51,7 @@ import numpy as np
 import yaml
 
 from ribbonplan.geometry.ribbon import RibbonSpec
-from ribbonplan.io.files import staged_directory, write_atomically
+from ribbonplan.io.files import file_stem, staged_directory, write_atomically
 from ribbonplan.io.plan import write_plan
 from ribbonplan.io.scenario import load_scenario_text, mesh_folder
 from ribbonplan.planning.rrt import Progress, RRTResult, RRTSettings, plan_rrt
@@ -299,9 +298,9 @@ def baseline_paths(
     problem: Problem, out_dir: str | Path, method: str = "ribbonplan"
 ) -> tuple[Path, Path]:
     """``(DIR/<name><suffix>.yaml, DIR/<name><suffix>.json)``: the derived scenario and its
-    plan, the suffix ``-single`` (``ribbonplan``) or ``-garg`` (characters other than letters,
-    digits, ``.``, ``_``, ``-`` in the name become ``_``)."""
-    stem = re.sub(r"[^\w.-]", "_", f"{problem.name}{SUFFIXES[method]}")
+    plan, the suffix ``-single`` (``ribbonplan``) or ``-garg``, the name as
+    :func:`~ribbonplan.io.files.file_stem` makes it a file name."""
+    stem = file_stem(f"{problem.name}{SUFFIXES[method]}")
     folder = Path(out_dir)
     return folder / f"{stem}.yaml", folder / f"{stem}.json"
 

@@ -13,13 +13,13 @@ the tip to where the channel crosses the entry plane, with the channel's length
 from __future__ import annotations
 
 import json
-import re
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from ribbonplan.channels import LENGTH_DEFINITION, Channel
+from ribbonplan.io.files import file_stem
 
 MARKUPS_SCHEMA = (
     "https://raw.githubusercontent.com/slicer/slicer/master/Modules/Loadable/Markups/"
@@ -123,9 +123,9 @@ def dwell_markup(channels: list[Channel]) -> dict[str, Any]:
 
 
 def channel_file_name(channel: Channel) -> str:
-    """File name of a channel's curve, e.g. ``ch07-t2a.mrk.json`` (channel number, ribbon name;
-    unsafe characters become ``_``)."""
-    return f"{channel.name}-{re.sub(r'[^A-Za-z0-9._-]', '_', channel.ribbon)}.mrk.json"
+    """File name of a channel's curve, e.g. ``ch07-t2a.mrk.json`` (channel number, ribbon name
+    as :func:`~ribbonplan.io.files.file_stem` makes it a file name)."""
+    return f"{channel.name}-{file_stem(channel.ribbon)}.mrk.json"
 
 
 def write_markups(

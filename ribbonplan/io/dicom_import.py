@@ -21,11 +21,13 @@ from typing import Any
 import numpy as np
 import trimesh
 import yaml
+from pydantic import TypeAdapter, ValidationError
 
 from ribbonplan.errors import InputError
+from ribbonplan.schema import Name
 
 from .dicom_study import Contours, CTGrid, ct_grid, dicom_files, roi_contours, structure_set
-from .files import staged_directory
+from .files import file_stem, staged_directory
 from .scenario import load_scenario
 
 #: Flat faces: normals within this of the face's (radians) and points within this (mm) of
@@ -166,26 +168,47 @@ def disk_entry(text: str) -> dict[str, Any]:
     return {"disk": {"center": values[:3], "normal": values[3:6], "radius": values[6]}}
 
 
+def scenario_file_name(name: str) -> str:
+    """The file :func:`import_study` writes the scenario ``name`` to: ``<name>.yaml``, the
+    name as :func:`~ribbonplan.io.files.file_stem` makes it a file name (its meshes are
+    ``<stem>-implant.stl``, ...)."""
+    return f"{file_stem(name)}.yaml"
+
+
 def import_study(folder: Path | str, out_dir: Path | str, request: Request, name: str) -> Path:
     """Read the DICOM folder, build every requested ROI's meshes and write the scenario
-    ``<name>.yaml`` with them into ``out_dir`` (all or nothing); its path. The scenario is
-    loaded back before it is moved in, so that it is a valid one.
+    ``name`` with them into ``out_dir`` (all or nothing, as :func:`scenario_file_name`); its
+    path. The scenario is loaded back before it is moved in, so that it is a valid one.
 
     Raises:
-        InputError: naming the file, ROI or option (see :mod:`.dicom_study`).
+        InputError: naming the file, ROI or option (see :mod:`.dicom_study`), or ``name``
+            when it is empty or has an unprintable character.
     """
+    check_name(name)
     files = dicom_files(Path(folder))
     path, rtstruct = structure_set(files)
     grid = ct_grid(files, _referenced_series(rtstruct))
-    out_dir = Path(out_dir)
+    out_dir, stem = Path(out_dir), file_stem(name)
     with staged_directory(out_dir) as staging:
-        shapes, implant = _shapes(path, rtstruct, grid, request, staging, name)
+        shapes, implant = _shapes(path, rtstruct, grid, request, staging, stem)
         entry = flat_entry(implant) if request.entry == "auto" else disk_entry(request.entry)
         document = _document(name, shapes, entry, request)
-        scenario = staging / f"{name}.yaml"
+        scenario = staging / scenario_file_name(name)
         scenario.write_text(yaml.safe_dump(document, sort_keys=False), encoding="utf-8")
         load_scenario(scenario)
-    return out_dir / f"{name}.yaml"
+    return out_dir / scenario_file_name(name)
+
+
+def check_name(name: str) -> None:
+    """:class:`InputError` naming ``name`` unless it is a scenario's name (FORMATS.md): at
+    least one character, every one printable."""
+    if not name:
+        raise InputError("name", "must not be empty")
+    try:
+        TypeAdapter(Name).validate_python(name)
+    except ValidationError as error:
+        problem = error.errors()[0]["msg"].removeprefix("Value error, ")
+        raise InputError("name", f"{problem}, got {name!r}") from None
 
 
 def _referenced_series(rtstruct) -> str | None:
@@ -200,10 +223,10 @@ def _referenced_series(rtstruct) -> str | None:
 
 
 def _shapes(
-    path, rtstruct, grid: CTGrid, request: Request, folder: Path, name: str
+    path, rtstruct, grid: CTGrid, request: Request, folder: Path, stem: str
 ) -> tuple[dict[str, Any], trimesh.Trimesh]:
     """The scenario's shapes of every requested ROI, their meshes written into ``folder``
-    (``<name>-implant.stl``, ...: another scenario's in the same folder are left alone), and
+    (``<stem>-implant.stl``, ...: another scenario's in the same folder are left alone), and
     the implant's mesh."""
 
     def shape(roi: str, option: str, label: str) -> tuple[dict[str, Any], list[trimesh.Trimesh]]:
@@ -214,7 +237,7 @@ def _shapes(
             raise InputError(option, f"ROI {roi!r} encloses no CT voxel centre")
         files = []
         for k, part in enumerate(parts):
-            file = f"{name}-{label}{'' if len(parts) == 1 else f'-{k + 1}'}.stl"
+            file = f"{stem}-{label}{'' if len(parts) == 1 else f'-{k + 1}'}.stl"
             part.export(folder / file)
             files.append({"mesh": {"path": file}})
         return (files[0] if len(files) == 1 else {"union": files}), parts

@@ -20,6 +20,7 @@ while writing becomes one :class:`~ribbonplan.errors.OutputError` naming the pat
 from __future__ import annotations
 
 import os
+import re
 import shutil
 import tempfile
 import time
@@ -36,6 +37,13 @@ _STAGING = ".staging-"
 PAUSE_BEFORE_COMMIT = "RIBBONPLAN_TEST_PAUSE_BEFORE_COMMIT"
 #: How long the test hook waits (s).
 PAUSE_SECONDS = 120.0
+
+
+def file_stem(name: str) -> str:
+    """A file name's stem made of ``name`` (a scenario's, a ribbon's): its characters other
+    than ASCII letters, digits, ``.``, ``_`` and ``-`` become ``_``, and so does a leading
+    ``.``, so that it stays in its folder (no ``/``, no ``..``) and is not hidden."""
+    return re.sub(r"^\.", "_", re.sub(r"[^A-Za-z0-9._-]", "_", name))
 
 
 def write_atomically(target: Path, write: Callable[[Path], object]) -> Path:
