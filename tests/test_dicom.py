@@ -507,6 +507,8 @@ def test_bad_options_and_invalid_plans_write_nothing(fig8, study, tmp_path):
     for options, option in (
         (DicomOptions(voxel=0.0), "voxel"),
         (DicomOptions(voxel=0.01), "voxel"),  # too many voxels
+        (DicomOptions(voxel=1e-300), "voxel"),  # so many that int64 overflowed (a traceback)
+        (DicomOptions(voxel=5e-324), "voxel"),  # the box's size in voxels is inf
         (DicomOptions(material_hu=5000), "material_hu"),
         (DicomOptions(transfer_tube=-1.0), "transfer_tube"),
         (DicomOptions(lumen=50.0), "lumen"),

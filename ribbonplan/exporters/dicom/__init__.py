@@ -15,7 +15,6 @@ Lengths are millimetres, times seconds, dose Gy, air-kerma strength U.
 
 from __future__ import annotations
 
-import math
 import time
 from dataclasses import dataclass
 from datetime import date
@@ -238,12 +237,7 @@ def export_dicom(
 def _ct(rois: list[Roi], options: DicomOptions, study: Study) -> tuple[CTVolume, list[Dataset]]:
     """The synthetic CT over every ROI (the implant first) and its images; InputError naming
     ``voxel`` when it would have more than :data:`MAX_VOXELS` voxels."""
-    box = ct_box([roi.mesh for roi in rois], options.voxel)
-    count = math.prod(box[1])
-    if count > MAX_VOXELS:
-        raise InputError(
-            "voxel", f"{options.voxel:g} mm gives {count:,} voxels, more than {MAX_VOXELS:,}"
-        )
+    box = ct_box([roi.mesh for roi in rois], options.voxel, MAX_VOXELS)
     lumens = [roi.mesh for roi in rois if roi.kind == "BRACHY_CHANNEL"]
     volume = synthetic_ct(rois[0].mesh, lumens, box, options.voxel, options.material_hu)
     return volume, ct_datasets(volume, study, options.material_hu)

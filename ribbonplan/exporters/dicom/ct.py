@@ -19,6 +19,7 @@ import trimesh
 from pydicom.dataset import Dataset
 from pydicom.uid import generate_uid
 
+from ribbonplan.errors import InputError
 from ribbonplan.geometry.inside import inside_mask, mark_inside
 
 from .common import (
@@ -69,14 +70,24 @@ class CTVolume:
         return self.voxel * (self.low[a] + np.arange(self.shape[a]))
 
 
-def ct_box(meshes: list[trimesh.Trimesh], voxel: float) -> tuple[np.ndarray, tuple[int, ...]]:
+def ct_box(
+    meshes: list[trimesh.Trimesh], voxel: float, most: int
+) -> tuple[np.ndarray, tuple[int, ...]]:
     """The grid box (``low`` (3,) integer grid coordinates, ``shape`` (3,) voxels) covering the
-    bounds of ``meshes`` with :data:`MARGIN` mm around them, voxel size ``voxel`` (mm)."""
+    bounds of ``meshes`` with :data:`MARGIN` mm around them, voxel size ``voxel`` (mm).
+
+    Raises:
+        InputError: naming ``voxel`` when the box has more than ``most`` voxels (counted
+            before anything is allocated or converted to integers).
+    """
     low = np.min([m.bounds[0] for m in meshes], axis=0) - MARGIN
     high = np.max([m.bounds[1] for m in meshes], axis=0) + MARGIN
-    first = np.floor(low / voxel).astype(np.int64)
-    last = np.ceil(high / voxel).astype(np.int64)
-    return first, tuple(int(n) for n in last - first + 1)
+    first, last = np.floor(low / voxel), np.ceil(high / voxel)
+    count = float(np.prod(last - first + 1))  # inf when a tiny voxel overflows
+    if not count <= most:
+        shown = f"{count:,.0f}" if count < 1e15 else f"{count:.3g}"
+        raise InputError("voxel", f"{voxel:g} mm gives {shown} voxels, more than {most:,}")
+    return first.astype(np.int64), tuple(int(n) for n in last - first + 1)
 
 
 def synthetic_ct(
