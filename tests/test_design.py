@@ -190,10 +190,18 @@ def test_a_design_that_cannot_keep_the_limits_is_refused(tmp_path):
     assert not out.exists()
 
 
-@pytest.mark.parametrize("value", ["1.5", "-0.1", "nan"])
-def test_a_min_v100_that_is_not_a_fraction_is_refused_before_any_work(tmp_path, value):
+@pytest.mark.parametrize(
+    "option, value, error",
+    [
+        ("--min-v100", "1.5", "--min-v100: must be a number from 0 to 1"),
+        ("--min-v100", "-0.1", "--min-v100: must be a number from 0 to 1"),
+        ("--min-v100", "nan", "--min-v100: must be a finite number"),
+        ("--seed", "-5", "options: seed must be an int >= 0, got -5"),  # was a traceback
+    ],
+)
+def test_bad_options_are_refused_before_any_work(tmp_path, option, value, error):
     out = tmp_path / "out"
-    code, errors = run_design("design-oar", out, "--min-v100", value)
+    code, errors = run_design("design-oar", out, option, value)
     assert code == 1 and errors.count("\n") == 1, errors
-    assert errors.startswith("ribbonplan design: error: --min-v100: must be a")
+    assert errors.startswith(f"ribbonplan design: error: {error}")
     assert not out.exists()

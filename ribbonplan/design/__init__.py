@@ -150,8 +150,9 @@ def design(
 
     Raises:
         InputError: the design block or the scenario cannot be designed (naming the field),
-            ``workers`` is below 1 or above the cores, ``min_v100`` is not a fraction, or no
-            ribbon could be placed and routed.
+            ``workers`` is below 1 or above the cores, ``min_v100`` is not a fraction, the
+            seed or time limit is not one the RRT takes (naming ``options``), or no ribbon
+            could be placed and routed.
     """
     options = options or DesignOptions()
     say = progress or (lambda _text: None)
@@ -160,12 +161,15 @@ def design(
     check_design(problem)
     dosing = dose_options(problem, options.min_v100)
     check_options(dosing)
+    try:
+        rrt = RRTSettings(seed=options.seed, time_limit=options.time_limit)
+    except ValueError as error:  # it names the setting, as plan's options do
+        raise InputError("options", str(error)) from None
     found = structures(problem)
     candidates = make_candidates(problem, found, options)
     say(f"{len(candidates)} candidate groups beside {len(problem.tumors)} tumours")
     empty = np.zeros((0, 3))
     kernel = DwellKernel(load_source(dosing.source), empty, empty, dosing.air_kerma)
-    rrt = RRTSettings(seed=options.seed, time_limit=options.time_limit)
     pool, outcomes = list(range(len(candidates))), []
     for index in range(ROUNDS):
         outcome = design_round(
