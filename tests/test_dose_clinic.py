@@ -175,6 +175,12 @@ def test_decay_from_the_calibration_date(planned, tmp_path):
     written = json.loads((tmp_path / "a" / "dwells.json").read_text())
     assert written["calibration"]["date"] == "2026-11-20"
     assert written["calibration"]["air_kerma_strength"] == 45000.0
+    assert document["calibration"] == written["calibration"]  # one block, both files
+    printed = io.StringIO()  # the tables, not --json: they once failed on the calibration
+    with contextlib.redirect_stdout(printed):
+        tables = ["dose", "implant-fig8", str(plan), "--out", str(tmp_path / "b"), *options]
+        assert main([*tables, "--treatment-date", "2026-12-05"]) == 0
+    assert f"S_K {strength:.6g} U on 2026-12-05 (45000 U on 2026-11-20)" in printed.getvalue()
     direct = plan_dose(problem, read_plan(plan), DoseOptions(air_kerma=strength))
     assert document["total_time"] == pytest.approx(direct.dwells.total_time, rel=1e-6)
 

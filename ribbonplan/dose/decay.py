@@ -57,6 +57,16 @@ class Calibration:
         """S_K on the treatment date, U."""
         return self.air_kerma * 2.0 ** (-self.elapsed_days / self.half_life_days)
 
+    def to_json(self) -> dict[str, float | str]:
+        """The ``calibration`` block of ``dwells.json`` and ``dose.json`` (FORMATS.md):
+        ``air_kerma_strength`` (U), ``date``, ``treatment_date``, ``half_life_days``."""
+        return {
+            "air_kerma_strength": self.air_kerma,
+            "date": self.date,
+            "treatment_date": self.treatment_date,
+            "half_life_days": self.half_life_days,
+        }
+
 
 def check_air_kerma(air_kerma: float, name: str) -> float:
     """``air_kerma`` (U) as a float, if it is finite and at least :data:`MIN_AIR_KERMA`;

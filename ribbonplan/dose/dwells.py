@@ -307,12 +307,7 @@ def _optional_blocks(plan: DwellPlan) -> dict[str, Any]:
             "min_dwell_time": plan.delivery.min_dwell_time,
         }
     if plan.calibration is not None:
-        blocks["calibration"] = {
-            "air_kerma_strength": plan.calibration.air_kerma,
-            "date": plan.calibration.date,
-            "treatment_date": plan.calibration.treatment_date,
-            "half_life_days": plan.calibration.half_life_days,
-        }
+        blocks["calibration"] = plan.calibration.to_json()
     return blocks
 
 

@@ -301,7 +301,7 @@ class DoseResult:
             "prescription": plan.prescription,
             "air_kerma_strength": plan.air_kerma_strength,
             "treatment_date": plan.treatment_date,
-            "calibration": None if plan.calibration is None else vars(plan.calibration),
+            "calibration": None if plan.calibration is None else plan.calibration.to_json(),
             "delivery": None if plan.delivery is None else vars(plan.delivery),
             "units": UNITS,
             "total_time": plan.total_time,
