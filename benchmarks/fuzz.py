@@ -7,8 +7,9 @@ implant-fig8), mutated as data and sometimes as bytes (:func:`ribbonplan.testing
 scenario's hand-built plan); a mutated plan through ``verify`` and ``coverage``, and every
 ``--heavy-every``-th one also through ``view``, ``export`` and ``dose``. Every fourth input is
 one of the clinic's (:mod:`benchmarks.fuzz_clinic`): a mutated dwell file through ``dicom``
-and ``view --dwells``, hostile option values for ``dose``, ``dicom``, ``export`` and ``plan``, a
-mutated along-away CSV through ``tg43``, or a mutated scenario through ``baseline``. Every run
+and ``view --dwells``, hostile option values for ``dose``, ``dicom``, ``export``, ``plan`` and
+``import`` (of a DICOM study written once), a mutated along-away CSV through ``tg43``, or a
+mutated scenario through ``baseline``. Every run
 is made in-process (``ribbonplan.cli.main``) with a time bound; it is counted as
 
 * ``ok``: exit 0 (or 3/4/5/6, a result: a plan that breaks a rule, a partial plan, thin walls

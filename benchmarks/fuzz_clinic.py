@@ -10,7 +10,9 @@ An input is one of
 * a mutated along-away CSV (text damaged as bytes, or rows with hostile cells) through
   ``tg43``;
 * a mutated small built-in scenario through ``baseline`` (``--method`` ribbonplan or garg,
-  2 s per ribbon).
+  2 s per ribbon);
+* one to three hostile option values (names, ROIs, organ limits, entry disks) for ``import``
+  of implant-fig8's DICOM study (``ribbonplan dicom`` of its hand-built plan, 2 mm voxels).
 """
 
 from __future__ import annotations
@@ -108,6 +110,23 @@ OPTIONS = {
         "--time-limit": NUMBERS,
     },
 }
+#: ``import``'s options and their hostile values (``--implant implant`` is always given).
+IMPORT_OPTIONS = {
+    "--name": NAMES,
+    "--tumour": (*NAMES, "tumour 1", "implant", "ch01 (t2a[0])"),
+    "--organ": (*NAMES, *(f"tumour 1:{value}" for value in NUMBERS), "tumour 1:"),
+    "--obstacle": (*NAMES, "tumour 1"),
+    "--entry": (
+        "auto",
+        "",
+        "disk:0,0,0,0,0,-1,10",
+        "disk:1,2",
+        "disk:nan,0,0,0,0,-1,5",
+        "disk:0,0,0,0,0,0,5",
+        "disk:0,0,200,0,0,-1,5",
+        "disk:0,0,0,0,0,-1,1e308",
+    ),
+}
 #: The scenarios a baseline input mutates: few enough channels to plan within the time bound.
 BASELINE_SCENARIOS = ("no-obstacle", "two-walls", "multi-ribbon", "homotopy")
 #: The along-away points of an unmutated TG-43 CSV (cm).
@@ -117,19 +136,21 @@ CELLS = (*NUMBERS, "1e7", "z_cm", "1,2,3")
 
 
 def write_clinic_inputs(folder: str) -> None:
-    """The dwell file every dwell-file input mutates: ``ribbonplan dose`` of implant-fig8's
-    hand-built plan (written once, into ``folder/dose``)."""
-    dose = Path(folder) / "dose"
-    if (dose / "dwells.json").exists():
-        return
+    """The dwell file every dwell-file input mutates, ``ribbonplan dose`` of implant-fig8's
+    hand-built plan, and the DICOM study every import input reads (written once, into
+    ``folder/dose`` and ``folder/study``)."""
+    dose, study = Path(folder) / "dose", Path(folder) / "study"
     plan = str(Path(folder) / "implant-fig8.plan.json")
     with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(io.StringIO()):
-        cli_main(["dose", "implant-fig8", plan, "--out", str(dose)])
+        if not (dose / "dwells.json").exists():
+            cli_main(["dose", "implant-fig8", plan, "--out", str(dose)])
+        if not study.exists():
+            cli_main(["dicom", "implant-fig8", plan, "--out", str(study), "--voxel", "2"])
 
 
 def clinic_runs(rng: random.Random, work: Path, folder: str) -> list[Run]:
     """The runs of one clinic input, drawn with ``rng``; its files go in ``work``."""
-    kind = rng.choice((_dwell_runs, _option_runs, _tg43_runs, _baseline_runs))
+    kind = rng.choice((_dwell_runs, _option_runs, _tg43_runs, _baseline_runs, _import_runs))
     return kind(rng, work, folder)
 
 
@@ -185,3 +206,11 @@ def _baseline_runs(rng: random.Random, work: Path, folder: str) -> list[Run]:
     method = rng.choice(("ribbonplan", "garg"))
     argv = ["baseline", str(scenario), "--out", str(out), "--method", method]
     return [("baseline", [*argv, "--time-limit", "2", "-q"], out)]
+
+
+def _import_runs(rng: random.Random, work: Path, folder: str) -> list[Run]:
+    chosen = rng.sample(sorted(IMPORT_OPTIONS), rng.randint(1, 3))
+    values = [item for option in chosen for item in (option, rng.choice(IMPORT_OPTIONS[option]))]
+    out = work / "imported"
+    study = str(Path(folder) / "study")
+    return [("import", ["import", study, "--out", str(out), "--implant", "implant", *values], out)]

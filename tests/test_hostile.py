@@ -251,6 +251,16 @@ def test_output_kind_and_place(files, tmp_path, capsys):
     assert afile.read_text() == "x" and list(folder.iterdir()) == []
 
 
+def test_a_name_too_long_for_the_file_system_is_one_line(files, tmp_path, capsys):
+    # The checks of the output path ran into the file system's ENAMETOOLONG: a traceback.
+    long = tmp_path / f"{'y' * 300}.json"
+    line = one_error(capsys, "plan", files / "s.yaml", "--out", long)
+    assert line == "ribbonplan plan: error: --out: cannot be checked: File name too long"
+    line = one_error(capsys, "export", files / "s.yaml", files / "p.json", "--out", long)
+    assert line.endswith("--out: cannot be checked: File name too long")
+    assert list(tmp_path.iterdir()) == []
+
+
 def test_unwritable_place(tmp_path):
     folder = tmp_path / "ro"
     folder.mkdir()

@@ -124,9 +124,19 @@ def check_output_path(
     Raises:
         OutputError: naming ``field`` when the target (or an entry it will write) is one of
             the inputs or a folder it replaces holds one, is a folder where a file is wanted
-            or a file where a folder is, or lies in a place that cannot be written.
+            or a file where a folder is, or lies in a place that cannot be written or checked
+            (a name too long for the file system).
     """
-    target = Path(target)
+    try:
+        return _check_output(Path(target), field, folder, inputs, list(writes))
+    except OSError as error:
+        raise OutputError(field, f"cannot be checked: {error.strerror or error}") from None
+
+
+def _check_output(
+    target: Path, field: str, folder: bool, inputs: Iterable[str | Path], writes: list[str]
+) -> Path:
+    """:func:`check_output_path`'s checks (an OSError raised as it is)."""
     names = list(writes) if folder else []
     written = [target / name.rstrip("/") for name in names] if folder else [target]
     replaced = [target / name.rstrip("/") for name in names if name.endswith("/")]
