@@ -100,15 +100,15 @@ def run_one(argv: list[str], out: Path | None, timeout: float) -> tuple[str, str
         with contextlib.redirect_stderr(err), contextlib.redirect_stdout(sink):
             code = cli_main(argv)
     except Hang:
-        return "hang", " ".join(argv)
+        return "hang", shown(argv)
     except SystemExit as error:  # argparse's usage error: exit 2, the usage and one error line
         last = err.getvalue().strip().splitlines()[-1:] or [""]
         if error.code == EXIT_USAGE and "error:" in last[0] and not (out and out.exists()):
             return "clean", ""
-        return "crash", f"{' '.join(argv)}: SystemExit {error.code}"
+        return "crash", f"{shown(argv)}: SystemExit {error.code}"
     except BaseException as error:  # every other exception is a crash
         last = traceback.format_exception_only(type(error), error)[-1].strip()
-        return "crash", f"{' '.join(argv)}: {last}"
+        return "crash", f"{shown(argv)}: {_cut(last)}"
     finally:
         signal.setitimer(signal.ITIMER_REAL, 0)
     lines = err.getvalue().strip().splitlines()
@@ -117,7 +117,17 @@ def run_one(argv: list[str], out: Path | None, timeout: float) -> tuple[str, str
         return "ok", ""
     if code == 1 and len(lines) == 1 and not wrote:
         return "clean", ""
-    return "crash", f"{' '.join(argv)}: exit {code}, {len(lines)} lines, wrote {wrote}"
+    return "crash", f"{shown(argv)}: exit {code}, {len(lines)} lines, wrote {wrote}"
+
+
+def shown(argv: list[str]) -> str:
+    """The command line of a note, each argument as Python writes it (a control character
+    visible) and cut to 80 characters."""
+    return " ".join(_cut(arg if arg.isprintable() and arg else repr(arg)) for arg in argv)
+
+
+def _cut(text: str, most: int = 80) -> str:
+    return text if len(text) <= most else f"{text[: most - 14]}...({len(text)} chars)"
 
 
 def fuzz_one(task: tuple[int, int, str, int, float]) -> list[tuple[str, str, str]]:
