@@ -73,6 +73,10 @@ class WorkLimits:
         starts: most starts of ``plan --starts`` (each a whole RRT + SQP pipeline).
         tg43_points: most points (lines after the header) of a ``tg43`` CSV (at the limit of
             10^6, about 5 s and 0.5 GB in all; 16 million lines took 88 s and 5.8 GB).
+        mesh_triangles: most triangles of one sphere's or cylinder's mesh, which grow with
+            its radius to keep the tessellation tolerance (2 x 10^6: a sphere of up to about
+            1.6 m, 1.3 million triangles, whose ``inspect`` took 7 s and 0.85 GB; a 2 m
+            sphere needs 5.2 million, 20 s and 2.7 GB).
     """
 
     sweep_samples: int = 10**5
@@ -82,6 +86,7 @@ class WorkLimits:
     lp_entries: int = 2 * 10**7
     starts: int = 1000
     tg43_points: int = 10**6
+    mesh_triangles: int = 2 * 10**6
 
 
 _current = WorkLimits()

@@ -159,6 +159,21 @@ def test_fine_coverage_grid_is_refused_before_allocation(files, tmp_path, capsys
     assert "coverage.grid" in line and not (tmp_path / "dose").exists()
 
 
+def test_a_huge_sphere_is_refused_before_it_is_meshed(tmp_path, capsys):
+    # A 2 m tumour sphere took 20 s and 2.7 GB to mesh within the tessellation tolerance;
+    # one of 10^6 mm (a number every reader takes) would have needed 1.3 x 10^9 triangles.
+    data = yaml.safe_load(resolve_scenario_path("implant-fig8").read_text())
+    data["tumors"][0]["sphere"]["radius"] = 1e6
+    path = tmp_path / "huge.yaml"
+    path.write_text(yaml.safe_dump(data))
+    line = one_error(capsys, "inspect", path)
+    assert f"{path}: tumors[0].sphere.radius: needs about 1.34e+09 triangles" in line
+    assert line.endswith("raise the limit with --max-mesh-triangles N")
+    line = one_error(capsys, "inspect", "implant-fig8", "--max-mesh-triangles", "1000")
+    assert "implant.union[1].sphere.radius: needs about 2.05e+04 triangles" in line
+    assert main(["inspect", "implant-fig8"]) == 0  # the option lasts for one command
+
+
 def test_dose_grid_and_dwell_limits(files, tmp_path, capsys, limits):
     from ribbonplan.dose.dwells import candidate_positions
     from ribbonplan.dose.grid import grid_axes

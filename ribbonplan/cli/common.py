@@ -87,6 +87,7 @@ WORK_LIMIT_FLAGS = {
     "lp_entries": "--max-lp-entries",
     "starts": "--max-starts",
     "tg43_points": "--max-tg43-points",
+    "mesh_triangles": "--max-mesh-triangles",
 }
 
 

@@ -19,7 +19,7 @@ import trimesh
 
 from ribbonplan.errors import ScenarioError
 from ribbonplan.geometry.solids import Solid, box_solid, cylinder_solid, mesh_solid, sphere_solid
-from ribbonplan.limits import MAX_MAGNITUDE, MAX_MESH_BYTES
+from ribbonplan.limits import MAX_MAGNITUDE, MAX_MESH_BYTES, check_work
 from ribbonplan.reading import checked_file
 from ribbonplan.schema import Shape
 from ribbonplan.tolerances import TESSELLATION_TOLERANCE
@@ -59,8 +59,12 @@ def shape_mesh(shape: Shape, label: str, base_dir: Path) -> trimesh.Trimesh:
         return _box_mesh(shape.box.center, shape.box.size, shape.box.rotation)
     if kind == "cylinder":
         spec = shape.cylinder
+        _check_triangles(4 * circle_segments(spec.radius), f"{label}.cylinder.radius")
         return cylinder_mesh(spec.center, spec.axis, spec.radius, spec.height)
     if kind == "sphere":
+        _check_triangles(
+            20 * 4 ** _sphere_subdivisions(shape.sphere.radius), f"{label}.sphere.radius"
+        )
         return _sphere_mesh(shape.sphere.center, shape.sphere.radius)
     if kind == "mesh":
         return load_mesh(shape.mesh.path, f"{label}.mesh.path", base_dir)
@@ -194,10 +198,27 @@ def cylinder_mesh(center, axis, radius: float, height: float) -> trimesh.Trimesh
     )
 
 
-def _sphere_mesh(center, radius: float) -> trimesh.Trimesh:
-    # An icosphere's faces subtend about 1.107 / (2^n sqrt 3) rad; keep the sagitta in tolerance.
+def _sphere_subdivisions(radius: float) -> int:
+    """The icosphere subdivisions n that keep a sphere of ``radius`` (mm) within tolerance:
+    its faces subtend about 1.107 / (2^n sqrt 3) rad, and their sagitta must stay in it."""
     max_angle = math.sqrt(2.0 * TESSELLATION_TOLERANCE / radius)
-    subdivisions = max(2, math.ceil(math.log2(1.107 / (math.sqrt(3.0) * max_angle))))
+    return max(2, math.ceil(math.log2(1.107 / (math.sqrt(3.0) * max_angle))))
+
+
+def _check_triangles(count: int, field: str) -> None:
+    """The ``mesh_triangles`` work limit on a curved primitive's mesh of ``count``
+    triangles, naming its radius ``field``."""
+    check_work(
+        "mesh_triangles",
+        count,
+        field,
+        "triangles to mesh it within the tessellation tolerance",
+        "a smaller radius",
+    )
+
+
+def _sphere_mesh(center, radius: float) -> trimesh.Trimesh:
+    subdivisions = _sphere_subdivisions(radius)
     sphere = trimesh.creation.icosphere(subdivisions=subdivisions, radius=radius)
     sphere.apply_translation(center)
     return sphere

@@ -124,7 +124,7 @@ def load_scenario(source: str | Path, channels: int | None = None) -> Problem:
                 ribbon["channels"] = channels
     try:
         return build_problem(parse_scenario(data), path)
-    except ScenarioError as error:
+    except (ScenarioError, WorkLimitError) as error:  # a work limit a field of it passes
         raise error.in_file(path) from None
 
 
