@@ -18,7 +18,9 @@ is made in-process (``ribbonplan.cli.main``) with a time bound; it is counted as
   nothing written at the output path;
 * ``crash``: any other exception, an exit 1 with other than one line, or an output written by
   a run that failed;
-* ``hang``: the run passed ``--timeout`` seconds.
+* ``hang``: the run passed ``--timeout`` seconds; or no input finished in
+  :data:`STALL_RUNS` times that (a run stuck in native code, which the per-run timer cannot
+  stop: a 10^6 mm sphere being meshed was one), and the campaign stops there.
 
 Run from the repository root::
 
@@ -36,6 +38,7 @@ import contextlib
 import io
 import json
 import logging
+import multiprocessing
 import os
 import random
 import shutil
@@ -61,6 +64,9 @@ from .fuzz_clinic import clinic_runs, write_clinic_inputs
 PLANNED = ("no-obstacle", "multi-ribbon", "implant-fig8")
 #: Exit codes that are results, not errors.
 RESULTS = {0, 3, 4, 5, 6}
+#: Runs' timeouts without any input finishing after which the campaign counts a hang and
+#: stops: a run stuck in native code, where the per-run timer cannot stop it.
+STALL_RUNS = 10
 
 
 class Hang(Exception):
@@ -227,23 +233,37 @@ def main() -> None:
     counts: Counter = Counter()
     inputs, notes = 0, []
     tasks = [(args.seed, i, folder, args.heavy_every, args.timeout) for i in range(args.inputs)]
+    stall = STALL_RUNS * args.timeout
     try:
         with Pool(args.workers, initializer=_setup, initargs=(folder,)) as pool:
-            for runs in pool.imap_unordered(fuzz_one, tasks):
+            results = pool.imap_unordered(fuzz_one, tasks)
+            while time.perf_counter() - started <= args.budget:
+                try:
+                    runs = results.next(timeout=stall)
+                except StopIteration:
+                    break
+                except multiprocessing.TimeoutError:  # a run stuck in native code
+                    counts["(unknown)", "hang"] += 1
+                    notes.append(f"hang: no input finished in {stall:g} s; campaign stopped")
+                    break
                 inputs += 1
-                for cmd, outcome, note in runs:
-                    counts[cmd, outcome] += 1
-                    kept = [n for n in notes if n.startswith(outcome)]
-                    if note and len(kept) < (5 if outcome == "harness" else 20):
-                        notes.append(f"{outcome}: {note}")
+                _count(runs, counts, notes)
                 if inputs % 500 == 0:
                     print(f"{inputs} inputs: {_totals(counts)}", flush=True)
-                if time.perf_counter() - started > args.budget:
-                    pool.terminate()
-                    break
+            pool.terminate()
     finally:
         shutil.rmtree(folder, ignore_errors=True)
     _report(inputs, counts, notes, time.perf_counter() - started)
+
+
+def _count(runs: list[tuple[str, str, str]], counts: Counter, notes: list[str]) -> None:
+    """Count one input's runs (command, outcome, note), keeping the first notes of each
+    outcome."""
+    for cmd, outcome, note in runs:
+        counts[cmd, outcome] += 1
+        kept = [n for n in notes if n.startswith(outcome)]
+        if note and len(kept) < (5 if outcome == "harness" else 20):
+            notes.append(f"{outcome}: {note}")
 
 
 def _totals(counts: Counter) -> dict[str, int]:
