@@ -75,8 +75,9 @@ class WorkLimits:
             10^6, about 5 s and 0.5 GB in all; 16 million lines took 88 s and 5.8 GB).
         mesh_triangles: most triangles of one sphere's or cylinder's mesh, which grow with
             its radius to keep the tessellation tolerance (2 x 10^6: a sphere of up to about
-            1.6 m, 1.3 million triangles, whose ``inspect`` took 7 s and 0.85 GB; a 2 m
-            sphere needs 5.2 million, 20 s and 2.7 GB).
+            1.6 m, 1.3 million triangles; ``inspect`` of implant-fig8 with a tumour that big
+            took 7 s and 0.85 GB, with an implant that big 31 s and 1 GB; a 2 m sphere needs
+            5.2 million, and as a tumour 20 s and 2.7 GB).
     """
 
     sweep_samples: int = 10**5
