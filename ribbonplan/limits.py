@@ -76,8 +76,9 @@ class WorkLimits:
         mesh_triangles: most triangles of one sphere's or cylinder's mesh, which grow with
             its radius to keep the tessellation tolerance (2 x 10^6: a sphere of up to about
             1.6 m, 1.3 million triangles; ``inspect`` of implant-fig8 with a tumour that big
-            took 7 s and 0.85 GB, with an implant that big 31 s and 1 GB; a 2 m sphere needs
-            5.2 million, and as a tumour 20 s and 2.7 GB).
+            took 7 s and 0.85 GB, with one that big in the implant (united with a 900 m
+            cylinder) 31 s and 1 GB; a 2 m sphere needs 5.2 million, and as a tumour 20 s
+            and 2.7 GB).
     """
 
     sweep_samples: int = 10**5
