@@ -15,6 +15,7 @@ import os
 import re
 import shutil
 import subprocess
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -522,6 +523,12 @@ def test_bad_options_and_invalid_plans_write_nothing(fig8, study, tmp_path):
         ["dicom", "implant-fig8", plan_file, "--out", str(tmp_path / "out"), "--air-kerma", "nan"]
     )
     assert code == 1 and "--air-kerma" in err and err.count("\n") == 1, err
+    for voxel in ("1e-300", "5e-324"):
+        out = ["--out", str(tmp_path / "out"), "--voxel", voxel]
+        with warnings.catch_warnings():  # numpy once warned of the overflow, a second line
+            warnings.simplefilter("error")
+            code, err = run_cli(["dicom", "implant-fig8", plan_file, *out])
+        assert code == 1 and err.count("\n") == 1 and "inf voxels" in err, err
     code, err = run_cli(["dicom", "two-walls", plan_file, "--out", str(tmp_path / "out")])
     assert code == 1 and "scenario" in err  # another scenario's plan is bad input (issue 18)
     assert not (tmp_path / "out").exists()

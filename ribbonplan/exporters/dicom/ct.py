@@ -82,8 +82,9 @@ def ct_box(
     """
     low = np.min([m.bounds[0] for m in meshes], axis=0) - MARGIN
     high = np.max([m.bounds[1] for m in meshes], axis=0) + MARGIN
-    first, last = np.floor(low / voxel), np.ceil(high / voxel)
-    count = float(np.prod(last - first + 1))  # inf when a tiny voxel overflows
+    with np.errstate(over="ignore", invalid="ignore"):  # a tiny voxel: inf, refused below
+        first, last = np.floor(low / voxel), np.ceil(high / voxel)
+        count = float(np.prod(last - first + 1))
     if not count <= most:
         shown = f"{count:,.0f}" if count < 1e15 else f"{count:.3g}"
         raise InputError("voxel", f"{voxel:g} mm gives {shown} voxels, more than {most:,}")
