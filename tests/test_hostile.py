@@ -7,6 +7,7 @@ from __future__ import annotations
 import json
 import logging
 import os
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -15,7 +16,8 @@ import trimesh
 import yaml
 
 from ribbonplan.cli import main
-from ribbonplan.errors import OutputError, ScenarioError
+from ribbonplan.dose.grid import grid_axes
+from ribbonplan.errors import OutputError, ScenarioError, WorkLimitError
 from ribbonplan.io.files import check_output_path, staged_directory, write_atomically
 from ribbonplan.io.plan import plan_to_dict, read_plan
 from ribbonplan.io.scenario import load_scenario, resolve_scenario_path
@@ -157,6 +159,9 @@ def test_fine_coverage_grid_is_refused_before_allocation(files, tmp_path, capsys
     assert f"{path}: coverage.grid" in line and "--max-grid-points" in line
     line = one_error(capsys, "dose", path, files / "p.json", "--out", tmp_path / "dose")
     assert "coverage.grid" in line and not (tmp_path / "dose").exists()
+    with warnings.catch_warnings(), pytest.raises(WorkLimitError, match="needs about inf"):
+        warnings.simplefilter("error")  # numpy warned of the overflow, a second stderr line
+        grid_axes([[-50, -50, 0], [50, 50, 100]], 1e-300)  # dicom --dwells' dose grid
 
 
 def test_a_huge_sphere_is_refused_before_it_is_meshed(tmp_path, capsys):

@@ -30,11 +30,13 @@ def grid_axes(bounds: ArrayLike, spacing: float, field: str = "coverage.grid") -
     box ``bounds`` (2, 3) (mm). Past the ``grid_points`` work limit a
     :class:`~ribbonplan.errors.WorkLimitError` names ``field``, where the spacing comes from."""
     box = np.asarray(bounds, dtype=float)
-    low = np.floor(box[0] / spacing) * spacing
-    sizes = np.floor((box[1] - low) / spacing + 1e-9) + 1
+    with np.errstate(over="ignore", invalid="ignore"):  # a tiny spacing: inf, refused below
+        low = np.floor(box[0] / spacing) * spacing
+        sizes = np.floor((box[1] - low) / spacing + 1e-9) + 1
+        count = float(np.prod(sizes))
     check_work(
         "grid_points",
-        float(np.prod(sizes)),
+        count,
         field,
         f"points of the dose grid at {spacing:g} mm",
         f"a coarser {field}",
