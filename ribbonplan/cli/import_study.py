@@ -8,7 +8,7 @@ from pathlib import Path
 
 from ribbonplan import checks
 from ribbonplan.errors import InputError
-from ribbonplan.io.dicom_import import Request, check_name, import_study, scenario_file_name
+from ribbonplan.io.dicom_import import Request, import_study, scenario_file_name
 
 from .common import EXIT_OK, check_output, flags_of, stdout_console
 
@@ -85,7 +85,6 @@ def run(args: argparse.Namespace) -> int:
         entry=args.entry,
     )
     name = args.name if args.name is not None else args.dicom_dir.resolve().name or "imported"
-    check_name(name)
     source, out = args.dicom_dir.resolve(), args.out.resolve()
     if out == source or source in out.parents:
         raise InputError("--out", f"{args.out} is inside DICOM_DIR; write elsewhere")

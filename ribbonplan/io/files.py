@@ -137,7 +137,7 @@ def _check_output(
     target: Path, field: str, folder: bool, inputs: Iterable[str | Path], writes: list[str]
 ) -> Path:
     """:func:`check_output_path`'s checks (an OSError raised as it is)."""
-    names = list(writes) if folder else []
+    names = writes if folder else []
     written = [target / name.rstrip("/") for name in names] if folder else [target]
     replaced = [target / name.rstrip("/") for name in names if name.endswith("/")]
     for source in inputs:
@@ -146,7 +146,7 @@ def _check_output(
         raise OutputError(field, f"{str(target)!r} is a file, not a folder")
     if not folder and target.is_dir():
         raise OutputError(field, f"{str(target)!r} is a folder; give the path of a file")
-    for name in writes if folder else ():
+    for name in names:
         _check_kind(target / name.rstrip("/"), name.endswith("/"), field)
     existing = _nearest_existing(target if folder else target.parent)
     if not existing.is_dir():
